@@ -1,0 +1,188 @@
+"""The cases pinned by ``test_regression.py``: solve, extract and experiment, driven through the command line.
+
+Each case writes its inputs with ``selfcal simulate`` (or reads ``../shared/data``), runs the command and
+returns what it printed or wrote, as plain JSON values. ``python tests/regression/cases.py`` rewrites
+``golden.json`` from the code as it stands: do that only when a change of results is intended, and say so
+in the commit.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+from selfcal.cli import cli
+
+HERE = Path(__file__).resolve().parent
+GOLDEN = HERE / "golden.json"
+DATA_DIR = Path(os.environ.get("SELFCAL_DATA", HERE.parents[1].parent / "shared" / "data"))
+
+#: (case name, scene, simulate options, solve options)
+SOLVE_CASES = [
+    ("paper-sun2017", "paper", ["--image-noise", "0.5", "--seed", "1"], ["--method", "sun2017"]),
+    ("paper-linear", "paper", ["--image-noise", "0.5", "--seed", "1"], ["--method", "linear"]),
+    ("paper-refined", "paper", ["--image-noise", "0.5", "--seed", "1"], []),
+    ("paper-depth-linear", "paper", ["--depth-offset", "50"], ["--method", "linear"]),
+    ("rich-sun2017", "rich", ["--image-noise", "0.3", "--motion-noise", "0.1", "--seed", "2"],
+     ["--method", "sun2017", "--orientation-tol-deg", "0.1"]),
+    ("rich-linear", "rich", ["--image-noise", "0.3", "--motion-noise", "0.1", "--seed", "2"],
+     ["--method", "linear"]),
+    ("rich-refined-free", "rich", ["--image-noise", "0.3", "--motion-noise", "0.1", "--seed", "2"],
+     ["--skew", "free", "--distortion", "k1k2", "--pixel-noise", "0.3"]),
+    ("rich-refined-robot", "rich", ["--image-noise", "0.3", "--motion-noise", "0.1", "--seed", "2"],
+     ["--distortion", "k1k2p1p2", "--robot-noise", "0.1,0.02", "--pixel-noise", "0.3"]),
+    ("rich-refined-huber", "rich", ["--image-noise", "0.3", "--seed", "3"],
+     ["--loss", "huber", "--loss-scale", "0.5", "--pixel-noise", "0.3"]),
+    ("rich-refined-cauchy", "rich", ["--image-noise", "0.3", "--seed", "3", "--units", "m"],
+     ["--loss", "cauchy", "--pixel-noise", "0.3"]),
+    ("rich-refined-prior", "rich", ["--image-noise", "0.3", "--seed", "4"],
+     ["--prior-intrinsics", "830,580,410,270", "--prior-mount", "xyz_rotvec:23.789,-21.098,-11.427,0.390,-82.058,3.091",
+      "--pixel-noise", "0.3"]),
+]
+
+
+def _run(*args) -> tuple[int, str, str]:
+    result = CliRunner().invoke(cli, [str(a) for a in args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+def _solve_json(path: Path, options: list[str]) -> dict:
+    code, out, err = _run("solve", path, "--json", *options)
+    record = {"exit": code}
+    if out.strip():
+        result = json.loads(out)
+        result.pop("session", None)
+        record["result"] = result
+    record["error"] = err.strip()
+    return record
+
+
+def solve_cases(folder: Path) -> dict:
+    out = {}
+    for name, scene, simulate, options in SOLVE_CASES:
+        path = folder / f"{name}.yaml"
+        code, text, err = _run("simulate", "--scene", scene, *simulate, "--out", path)
+        assert code == 0, text + err
+        out[name] = _solve_json(path, options)
+    return out
+
+
+def random_world_cases(folder: Path) -> dict:
+    """Random absolute-pose worlds, noisy, through the session file and every method."""
+    from selfcal.io.session_file import write_session
+    from selfcal.sim.world import random_world
+
+    out = {}
+    rng = np.random.default_rng(20261214)
+    for index in range(4):
+        world = random_world(rng, n_points=3 + index, n_translations=3 + index % 2, n_rotations=2,
+                             n_general=1 + index)
+        session = world.to_session(rng=rng, image_noise_px=0.2)
+        path = folder / f"random-{index}.json"
+        write_session(session, path)
+        for method in ("sun2017", "linear", "refined"):
+            out[f"random-{index}-{method}"] = _solve_json(path, ["--method", method, "--pixel-noise", "0.2"])
+    return out
+
+
+def extract_cases(folder: Path) -> dict:
+    """Rendered images (the demo's rich scene) -> extract -> session points, then solve."""
+    out = {}
+    images = folder / "images"
+    session_path = folder / "rendered.yaml"
+    code, text, err = _run("simulate", "--scene", "rich", "--seed", "5", "--render", images, "--out", session_path)
+    assert code == 0, text + err
+    poses = folder / "poses.csv"
+    from selfcal.io.session_file import load_session
+
+    truth_session = load_session(session_path)
+    with poses.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["image", "x", "y", "z", "qw", "qx", "qy", "qz"])
+        from selfcal.geometry import transform_to_pose
+
+        for station in truth_session.stations:
+            writer.writerow([Path(station.image).name, *transform_to_pose(station.T_base_flange, "xyz_quat_wxyz",
+                                                                          degrees=True)])
+    for detector, points in (("circles", "auto:8"), ("template", "auto:6")):
+        extracted = folder / f"extracted-{detector}.json"
+        code, text, err = _run("extract", "--images", images / "*.png", "--poses", poses, "--pose-format",
+                               "csv:xyz_quat_wxyz", "--units", "mm", "--detector", detector, "--points", points,
+                               "--out", extracted)
+        record = {"exit": code, "output": text.strip().splitlines()[1:] if code == 0 else [], "error": err.strip()}
+        if code == 0:
+            session = load_session(extracted)
+            record["reference"] = session.reference
+            record["points_px"] = np.where(np.isfinite(session.points_px), session.points_px, None).tolist()
+            record["solve"] = _solve_json(extracted, ["--skew", "free", "--pixel-noise", "0.1"])
+        out[f"extract-{detector}"] = record
+    return out
+
+
+def shared_data_cases(folder: Path) -> dict:
+    """Real images of ../shared/data: a KUKA arm (charuco corners) and a Franka arm (general motions)."""
+    out = {}
+    kuka = DATA_DIR / "rwhe-kuka3"
+    if kuka.is_dir():
+        extracted = folder / "kuka3.json"
+        code, text, err = _run("extract", "--images", kuka / "*.png", "--poses", kuka / "RobotPosesVec.txt",
+                               "--pose-format", "rowmajor4x4", "--units", "m", "--detector",
+                               "charuco:12x9:60:DICT_5X5_1000", "--points", "0,87", "--reference", "11",
+                               "--out", extracted)
+        assert code == 0, text + err
+        out["kuka3-extract"] = text.strip().splitlines()[1:]
+        for name, options in (("default", []), ("k1k2-robot", ["--distortion", "k1k2", "--robot-noise", "0.5,0.05",
+                                                             "--pixel-noise", "0.2"]),
+                              ("linear", ["--method", "linear"])):
+            out[f"kuka3-{name}"] = _solve_json(extracted, options)
+    visp = DATA_DIR / "visp-eye-in-hand"
+    if visp.is_dir():
+        extracted = folder / "visp.yaml"
+        mount = "xyz_rotvec:0.06771,-0.04193,-0.03027,4.08793,1.34283,94.57866"
+        code, text, err = _run("extract", "--images", visp / "franka_image-*.png", "--poses",
+                               visp / "franka_pose_rPe_*.yaml", "--pose-format", "visp_yaml", "--detector",
+                               "chessboard:9x6", "--prior-intrinsics", "638,577,334,233", "--prior-mount", mount,
+                               "--out", extracted)
+        assert code == 0, text + err
+        out["visp-extract"] = text.strip().splitlines()[1:]
+        out["visp-robot"] = _solve_json(extracted, ["--prior-intrinsics", "638,577,334,233", "--prior-mount", mount,
+                                                    "--robot-noise", "0.5,0.05", "--pixel-noise", "0.2"])
+    return out
+
+
+def experiment_cases(folder: Path) -> dict:
+    out = {}
+    for name in ("image-noise", "vs-opencv"):
+        target = folder / f"experiment-{name}"
+        code, text, err = _run("experiment", name, "--trials", "3", "--seed", "7", "--no-progress", "--out", target)
+        assert code == 0, text + err
+        with (target / "results.csv").open() as handle:
+            out[f"experiment-{name}"] = list(csv.DictReader(handle))
+    return out
+
+
+def compute(*, shared: bool = True) -> dict:
+    with tempfile.TemporaryDirectory(prefix="selfcal-regression-") as scratch:
+        folder = Path(scratch)
+        results = {}
+        results.update(solve_cases(folder))
+        results.update(random_world_cases(folder))
+        results.update(extract_cases(folder))
+        results.update(experiment_cases(folder))
+        if shared:
+            results.update(shared_data_cases(folder))
+        return results
+
+
+if __name__ == "__main__":
+    if not DATA_DIR.is_dir():
+        sys.exit(f"the golden file needs ../shared/data ({DATA_DIR})")
+    GOLDEN.write_text(json.dumps(compute(), indent=1, sort_keys=True) + "\n")
+    print(f"wrote {GOLDEN}")

@@ -1,0 +1,69 @@
+"""Results pinned before the architecture change: every printed or written number stays within 1e-9.
+
+``golden.json`` was written by ``cases.py`` from the code before the reorganisation into core, vision, lab
+and cli; the cases drive the command line (solve, extract, experiment) on simulated worlds, rendered images
+and, when present, ../shared/data. A difference here is a change of behaviour: find it, or, when it is
+intended, rewrite the golden file and say why in the commit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from cases import DATA_DIR, GOLDEN, compute
+
+RELATIVE = 1e-9
+#: Absolute floor for values that are round-off around zero (skew of a skew-free fit, zero distortion).
+ABSOLUTE = 1e-9
+
+
+def _number(text):
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
+
+
+def differences(expected, actual, where=""):
+    """Paths at which ``actual`` differs from ``expected`` beyond the tolerance."""
+    if isinstance(expected, dict) and isinstance(actual, dict):
+        found = [f"{where}: keys {sorted(set(expected) ^ set(actual))}"] if set(expected) != set(actual) else []
+        for key in expected.keys() & actual.keys():
+            found += differences(expected[key], actual[key], f"{where}.{key}")
+        return found
+    if isinstance(expected, list) and isinstance(actual, list):
+        if len(expected) != len(actual):
+            return [f"{where}: {len(expected)} items, now {len(actual)}"]
+        return [d for i, (e, a) in enumerate(zip(expected, actual)) for d in differences(e, a, f"{where}[{i}]")]
+    e, a = _number(expected), _number(actual)
+    if e is not None and a is not None and not isinstance(expected, bool):
+        if math.isnan(e) and math.isnan(a):
+            return []
+        if abs(e - a) <= RELATIVE * max(abs(e), abs(a)) + ABSOLUTE:
+            return []
+        return [f"{where}: {expected!r}, now {actual!r}"]
+    return [] if expected == actual else [f"{where}: {expected!r}, now {actual!r}"]
+
+
+@pytest.fixture(scope="module")
+def results():
+    return compute(shared=DATA_DIR.is_dir())
+
+
+GOLDEN_CASES = json.loads(GOLDEN.read_text())
+
+
+@pytest.mark.parametrize("case", sorted(GOLDEN_CASES))
+def test_results_are_unchanged(results, case):
+    if case not in results:
+        pytest.skip(f"case {case} needs ../shared/data ({DATA_DIR})")
+    assert differences(GOLDEN_CASES[case], results[case], case) == []
+
+
+def test_the_comparison_sees_a_change():
+    assert differences({"a": [1.0, "x"]}, {"a": [1.0 + 1e-6, "x"]})
+    assert differences({"a": "good"}, {"a": "poor"})
+    assert not differences({"a": [1.0, None]}, {"a": [1.0 + 1e-12, None]})
