@@ -18,9 +18,9 @@ import time
 import cv2
 import numpy as np
 
-from selfcal.experiments.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
-from selfcal.experiments.opencv_compare import board_world
-from selfcal.experiments.suite import VS_OPENCV_NOISE, _sessions
+from selfcal.solvers.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
+from selfcal.lab.vs_opencv import board_world
+from selfcal.lab.series import VS_OPENCV_NOISE, _sessions
 from selfcal.session import Session
 from selfcal.sim.paper import paper_world
 from selfcal.solvers.linear import solve_linear

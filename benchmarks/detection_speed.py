@@ -16,8 +16,8 @@ import time
 import cv2
 import numpy as np
 
-from selfcal.features.boards import BoardDetector, BoardSpec
-from selfcal.features.points import CircleDetector, CrossDetector
+from selfcal.vision.boards import BoardDetector, BoardSpec
+from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.geometry import make_transform
 from selfcal.sim.render import Card, Renderer, background_card, board_card, sticker_cards
 from selfcal.sim.world import World

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.baselines.opencv_board import calibrate_with_board
+from selfcal.lab.opencv_board import calibrate_with_board
 from selfcal.camera import undistort_pixels
 from selfcal.errors import SelfcalError
-from selfcal.experiments.montecarlo import run_trials, world_bound
-from selfcal.extract import extract
-from selfcal.features.boards import BoardSpec, detect_in_files
+from selfcal.lab.montecarlo import run_trials, world_bound
+from selfcal.vision.extract import extract
+from selfcal.vision.boards import BoardSpec, detect_in_files
 from selfcal.geometry import pose_to_transform, rotation_difference_deg
 from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
 from selfcal.session import Session, Station

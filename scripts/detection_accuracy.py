@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfcal.features.boards import BoardDetector, BoardSpec
-from selfcal.features.points import CircleDetector, CrossDetector
-from selfcal.features.template import extract_patch, match_template
+from selfcal.vision.boards import BoardDetector, BoardSpec
+from selfcal.vision.points import CircleDetector, CrossDetector
+from selfcal.vision.template import extract_patch, match_template
 from selfcal.geometry import make_transform
 from selfcal.sim.render import Renderer, background_card, board_card, project_world_points, sticker_cards
 from selfcal.sim.scenes import rich_world

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfcal.experiments.batched import batch_inputs, solve_linear_batch, solve_sun2017_batch
+from selfcal.solvers.batched import batch_inputs, solve_linear_batch, solve_sun2017_batch
 from selfcal.motions import classify_motions
 from selfcal.sim.paper import paper_world
 from selfcal.sim.scenes import rich_world

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfcal.experiments.montecarlo import run_trials, world_bound
+from selfcal.lab.montecarlo import run_trials, world_bound
 from selfcal.sim.scenes import scene_world
 
 #: Trials per level. At 1 px the paper's scene (2 points, 7 degrees of freedom) is in the non-linear regime:

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from selfcal.cli import cli
-from selfcal.experiments.suite import CSV_COLUMNS, PARAMETERS, SERIES, statistics
+from selfcal.lab.series import CSV_COLUMNS, PARAMETERS, SERIES, statistics
 from selfcal.sim.paper import paper_world
 
 from test_model import fisher_by_finite_differences

@@ -13,14 +13,14 @@ from scipy.spatial.transform import Rotation
 
 from selfcal.cli import cli
 from selfcal.errors import InputError
-from selfcal.extract import extract
+from selfcal.vision.extract import extract
 from selfcal.geometry import make_transform, transform_to_pose
 from selfcal.io.pose_files import csv_columns, natural_key, read_pose_csv, read_poses, read_rowmajor4x4
 from selfcal.sim.render import background_card, board_card, render_world
 from selfcal.sim.scenes import rich_world
 from selfcal.sim.world import World
 from selfcal.solvers import calibrate
-from selfcal.experiments.montecarlo import calibration_errors
+from selfcal.lab.montecarlo import calibration_errors
 
 WORLD = rich_world()
 

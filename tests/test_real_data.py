@@ -15,11 +15,11 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
-from selfcal.baselines.opencv_board import calibrate_with_board
+from selfcal.lab.opencv_board import calibrate_with_board
 from selfcal.camera import undistort_pixels
 from selfcal.cli import cli
-from selfcal.extract import extract
-from selfcal.features.boards import BoardSpec, detect_in_files
+from selfcal.vision.extract import extract
+from selfcal.vision.boards import BoardSpec, detect_in_files
 from selfcal.geometry import pose_to_transform, rotation_difference_deg
 from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
 from selfcal.session import Session, Station

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfcal.features.points import CircleDetector, CrossDetector, ring_centre
+from selfcal.vision.points import CircleDetector, CrossDetector, ring_centre
 from selfcal.sim.render import Renderer, background_card, board_card, project_world_points, sticker_cards
 from selfcal.sim.scenes import rich_world
 from selfcal.sim.world import World

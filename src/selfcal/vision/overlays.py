@@ -35,7 +35,7 @@ def draw_overlay(image: np.ndarray, points: np.ndarray, names, status, candidate
 
 
 def write_overlays(folder: Path, gray: list[np.ndarray], extraction) -> list[Path]:
-    """Write one overlay PNG per image of an :class:`~selfcal.extract.Extraction` into ``folder``."""
+    """Write one overlay PNG per image of an :class:`~selfcal.vision.extract.Extraction` into ``folder``."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     session = extraction.session

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from selfcal.experiments.suite import PAPER_TABLE_III, SERIES
+from selfcal.lab.series import PAPER_TABLE_III, SERIES
 
 INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
 HAND_EYE = ("rotation_deg", "translation")

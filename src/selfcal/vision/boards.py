@@ -1,7 +1,7 @@
 """Calibration-board corners with OpenCV: chessboards and ChArUco boards.
 
 selfcal does not need a board; boards serve as a source of well-localised "arbitrary" points (any two or
-more corners) and for the board-based reference pipeline of :mod:`selfcal.baselines.opencv_board`.
+more corners) and for the board-based reference pipeline of :mod:`selfcal.lab.opencv_board`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.features.points import CrossDetector
+from selfcal.vision.points import CrossDetector
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
 
@@ -79,7 +79,7 @@ class BoardDetector:
 
     OpenCV finds the corners (``findChessboardCorners``, falling back to ``findChessboardCornersSB``;
     ``CharucoDetector``); each corner is then moved to the saddle point of the intensity
-    (:class:`~selfcal.features.points.CrossDetector`), which is several times more accurate than
+    (:class:`~selfcal.vision.points.CrossDetector`), which is several times more accurate than
     ``cornerSubPix`` on rendered boards (docs/detection.md).
     """
 
@@ -130,7 +130,7 @@ def orient_chessboards(corners: np.ndarray, reference: int, cols: int, rows: int
 
     A detector may number a chessboard from either end (:func:`chessboard_orders`); this keeps the
     numbering whose first-to-last and first-row directions turn least from the reference's, which is right
-    while the camera rolls less than 90 degrees between stations. ``selfcal.extract`` then checks every
+    while the camera rolls less than 90 degrees between stations. ``selfcal.vision.extract`` then checks every
     image's numbering against the robot's motion.
     """
 

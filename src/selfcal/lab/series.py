@@ -9,7 +9,7 @@
   the number of stations.
 
 All on the paper's scene (its camera, mount and points; ``vs-opencv`` replaces the two points by the
-board's corners). ``sun2017`` and ``linear`` run batched (:mod:`selfcal.experiments.batched`) with the
+board's corners). ``sun2017`` and ``linear`` run batched (:mod:`selfcal.solvers.batched`) with the
 planned station roles, as the paper simulates them: translations keep their orientation, pure rotations
 have no translation; ``refined`` runs per trial on the recorded poses.
 """
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from selfcal.errors import SelfcalError
-from selfcal.experiments.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
-from selfcal.experiments.montecarlo import QUANTITIES, errors_of, world_bound
+from selfcal.solvers.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
+from selfcal.lab.montecarlo import QUANTITIES, errors_of, world_bound
 from selfcal.session import Session, Station
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World
@@ -128,7 +128,7 @@ def run_level(series: str, level: float, *, trials: int, methods, rng: np.random
     """Every method at one level of one series."""
     result = LevelResult()
     if series == "vs-opencv":
-        from selfcal.experiments.opencv_compare import run_vs_opencv_level
+        from selfcal.lab.vs_opencv import run_vs_opencv_level
 
         return run_vs_opencv_level(int(level), trials=trials, methods=methods, rng=rng, progress=progress)
     world = paper_world()

@@ -21,9 +21,9 @@ from selfcal.io.result_file import result_to_dict, truth_to_dict
 from selfcal.io.session_file import load_session, write_session, write_structured_file
 from selfcal.session import Session, Station
 from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM
-from selfcal.report import format_calibration, format_comparison
+from selfcal.cli.text import format_calibration, format_comparison
 from selfcal.camera import DISTORTION_MODELS
-from selfcal.io.priors import parse_prior
+from selfcal.cli.options import parse_prior
 from selfcal.sim.paper import paper_world
 from selfcal.sim.render import FEATURES, render_world
 from selfcal.sim.scenes import SCENES, rich_world, scene_world
@@ -196,9 +196,9 @@ def _pair_images_with_poses(image_glob: str, poses_source: str, pose_format: str
 def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, points, reference, overlays,
             pixel_noise, prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses."""
-    from selfcal.extract import extract as run_extract
-    from selfcal.extract import load_gray
-    from selfcal.features.overlays import write_overlays
+    from selfcal.vision.extract import extract as run_extract
+    from selfcal.vision.extract import load_gray
+    from selfcal.vision.overlays import write_overlays
 
     images, poses, format_unit = _pair_images_with_poses(image_glob, poses_source, pose_format, angle_unit)
     if format_unit is not None and units not in (None, format_unit):
@@ -302,7 +302,7 @@ def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, u
 @click.option("--no-images", is_flag=True, help="Skip the second part (rendered images -> extract -> solve).")
 def demo(image_noise, seed, out, no_images):
     """Two demonstrations: the paper's scene solved exactly, then rendered images -> extract -> solve."""
-    from selfcal.extract import extract as run_extract
+    from selfcal.vision.extract import extract as run_extract
 
     with tempfile.TemporaryDirectory(prefix="selfcal-demo-") as scratch:
         folder = out or Path(scratch)
@@ -357,7 +357,7 @@ def demo(image_noise, seed, out, no_images):
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def experiment(name, trials, methods, seed, out, update_doc, no_progress):
     """Reproduce the paper's experiments against the Cramér-Rao bound, and compare with OpenCV."""
-    from selfcal.experiments.run import run_experiments
+    from selfcal.lab.run import run_experiments
 
     chosen = tuple(m.strip() for m in methods.split(",") if m.strip())
     unknown = [m for m in chosen if m not in (*METHODS, "opencv")]

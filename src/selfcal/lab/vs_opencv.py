@@ -19,10 +19,10 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.baselines.opencv_board import HAND_EYE_METHODS
+from selfcal.lab.opencv_board import HAND_EYE_METHODS
 from selfcal.errors import SelfcalError
-from selfcal.experiments.batched import noisy_batch
-from selfcal.experiments.montecarlo import world_bound
+from selfcal.solvers.batched import noisy_batch
+from selfcal.lab.montecarlo import world_bound
 from selfcal.geometry import make_transform
 from selfcal.sim.paper import paper_world
 from selfcal.sim.render import chessboard_texture
@@ -98,8 +98,8 @@ def opencv_pipeline(corners_px: np.ndarray, object_points: np.ndarray, T_base_fl
 
 def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.Generator, progress=lambda: None):
     """Every method at one station count; see the module docstring."""
-    from selfcal.experiments.montecarlo import errors_of
-    from selfcal.experiments.suite import OPENCV_METHODS, VS_OPENCV_NOISE, LevelResult, _sessions
+    from selfcal.lab.montecarlo import errors_of
+    from selfcal.lab.series import OPENCV_METHODS, VS_OPENCV_NOISE, LevelResult, _sessions
 
     image_noise, position_noise, rotation_noise = VS_OPENCV_NOISE
     world, _, object_points = board_world(stations)

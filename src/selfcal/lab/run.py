@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from selfcal.experiments.report import paper_figure_points, tables_markdown
-from selfcal.experiments.suite import EXPERIMENTS, SERIES, rows_of, run_level, write_csv
+from selfcal.lab.tables import paper_figure_points, tables_markdown
+from selfcal.lab.series import EXPERIMENTS, SERIES, rows_of, run_level, write_csv
 
 GENERATED = re.compile(r"(<!-- generated: start -->\n).*?(<!-- generated: end -->)", re.S)
 
@@ -24,7 +24,7 @@ def run_experiments(name: str, *, trials: int, methods, seed: int, out: Path, pr
     the ``<!-- generated: start -->`` and ``<!-- generated: end -->`` markers of that Markdown file are
     replaced.
     """
-    from selfcal.plotting import plot_series
+    from selfcal.lab.plotting import plot_series
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

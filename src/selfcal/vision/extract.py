@@ -28,12 +28,12 @@ import numpy as np
 
 from selfcal.camera import distort_normalized, distortion_vector, normalized_to_pixels
 from selfcal.errors import InputError, SelfcalError
-from selfcal.features.boards import BoardDetector, chessboard_orders, orient_chessboards, parse_board
-from selfcal.features.correspondence import (SiftMatcher, apply_homography, assign, homography_affine,
+from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards, parse_board
+from selfcal.vision.correspondence import (SiftMatcher, apply_homography, assign, homography_affine,
                                              match_rotation, match_translation, rotation_homography,
                                              translation_model)
-from selfcal.features.points import CircleDetector, CrossDetector
-from selfcal.features.template import extract_patch, match_template
+from selfcal.vision.points import CircleDetector, CrossDetector
+from selfcal.vision.template import extract_patch, match_template
 from selfcal.result import Calibration
 from selfcal.session import Session, Station
 

@@ -1,1 +1,0 @@
-"""Other tools' pipelines, run side by side with selfcal (OpenCV's board calibration)."""
