@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.lab.opencv_board import calibrate_with_board
 from selfcal.camera import undistort_pixels
 from selfcal.errors import SelfcalError
-from selfcal.lab.montecarlo import run_trials, world_bound
+from selfcal.lab.montecarlo import simulate_trials, world_bound
 from selfcal.vision.extract import extract
 from selfcal.vision.boards import BoardSpec, detect_in_files
 from selfcal.geometry import pose_to_transform, rotation_difference_deg
@@ -27,7 +27,7 @@ from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
 from selfcal.session import Session, Station
 from selfcal.sim.scenes import scene_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.refine import Prior
+from selfcal.solvers.options import Prior
 
 QUANTITIES = ("fu", "fv", "u0", "v0", "rotation_deg", "translation")
 SCALARS = ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg",
@@ -46,8 +46,8 @@ def monte_carlo(trials: int) -> None:
         coverage_rows = []
         for noise in (0.1, 0.5, 1.0):
             bound = world_bound(world, image_noise_px=noise)
-            methods = {"sun2017": {}, "linear": {}, "refined": {"skew": "free", "pixel_noise_px": noise}}
-            results = run_trials(world, methods=methods, trials=trials, rng=np.random.default_rng(int(noise * 10)),
+            methods = {"sun2017": {}, "linear": {}, "refined": {"skew": True, "pixel_noise_px": noise}}
+            results = simulate_trials(world, methods=methods, trials=trials, rng=np.random.default_rng(int(noise * 10)),
                                  image_noise_px=noise)
             print(f"| {noise} | bound | " + " | ".join(f"{bound[q]:.3g}" for q in QUANTITIES) + " |")
             for name, result in results.items():

@@ -1,4 +1,4 @@
-"""Pinhole camera intrinsics and projection.
+"""Pinhole camera intrinsics, lens distortion and the one projection of base-frame points to pixels.
 
 Pixels are ``(u, v)`` = (column, row) with the origin at the centre of the top-left pixel (OpenCV's
 convention). The camera frame has x to the right, y down and z forward along the optical axis.
@@ -7,8 +7,11 @@ convention). The camera frame has x to the right, y down and z forward along the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
+
+from selfcal.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,28 @@ class Intrinsics:
         return {name: float(getattr(self, name)) for name in ("fu", "fv", "skew", "u0", "v0")}
 
 
+class DistortionModel(StrEnum):
+    """Which of OpenCV's lens distortion coefficients a calibration estimates."""
+
+    NONE = "none"
+    K1 = "k1"
+    K1K2 = "k1k2"
+    K1K2P1P2 = "k1k2p1p2"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The free coefficients, in OpenCV's order."""
+        return DISTORTION_MODELS[self.value]
+
+    @classmethod
+    def parse(cls, value: str) -> DistortionModel:
+        """The model named ``value``; an :class:`InputError` naming the choices otherwise."""
+        try:
+            return cls(value)
+        except ValueError:
+            raise InputError(f"unknown distortion model {value!r}; use one of {', '.join(DISTORTION_MODELS)}") from None
+
+
 #: Lens distortion models and their coefficients, in OpenCV's order (``distCoeffs = [k1, k2, p1, p2]``).
 DISTORTION_MODELS: dict[str, tuple[str, ...]] = {
     "none": (),
@@ -45,11 +70,81 @@ DISTORTION_MODELS: dict[str, tuple[str, ...]] = {
     "k1k2p1p2": ("k1", "k2", "p1", "p2"),
 }
 
+#: OpenCV's first four distortion coefficients, in its order.
+COEFFICIENT_NAMES = ("k1", "k2", "p1", "p2")
 
-def distortion_vector(distortion: dict[str, float] | None) -> np.ndarray:
-    """OpenCV's ``[k1, k2, p1, p2]`` from named coefficients (missing ones are 0)."""
+
+@dataclass(frozen=True)
+class Distortion:
+    """A lens distortion: its model and coefficients (OpenCV's radial-tangential model, ``k3 = 0``).
+
+    Attributes
+    ----------
+    model : DistortionModel
+        Which coefficients were free; the others are 0.
+    k1, k2, p1, p2 : float
+    """
+
+    model: DistortionModel = DistortionModel.NONE
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+
+    @classmethod
+    def from_dict(cls, coefficients: dict[str, float] | None, model: DistortionModel | str | None = None) -> Distortion:
+        """From named coefficients (missing ones are 0); the model defaults to the one that names them all."""
+        coefficients = dict(coefficients or {})
+        if model is None:
+            model = next(m for m in DistortionModel if set(coefficients) <= set(m.names))
+        return cls(DistortionModel(model), **{n: float(coefficients.get(n, 0.0)) for n in COEFFICIENT_NAMES})
+
+    @property
+    def vector(self) -> np.ndarray:
+        """OpenCV's ``[k1, k2, p1, p2]``, shape (4,)."""
+        return np.array([self.k1, self.k2, self.p1, self.p2])
+
+    def as_dict(self) -> dict[str, float]:
+        """The model's free coefficients by name (empty for ``none``)."""
+        return {name: float(getattr(self, name)) for name in self.model.names}
+
+
+def distortion_vector(distortion: Distortion | dict[str, float] | None) -> np.ndarray:
+    """OpenCV's ``[k1, k2, p1, p2]`` from a :class:`Distortion` or named coefficients (missing ones are 0)."""
+    if isinstance(distortion, Distortion):
+        return distortion.vector
     distortion = distortion or {}
-    return np.array([float(distortion.get(name, 0.0)) for name in ("k1", "k2", "p1", "p2")])
+    return np.array([float(distortion.get(name, 0.0)) for name in COEFFICIENT_NAMES])
+
+
+def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_base: np.ndarray,
+            points_base: np.ndarray) -> np.ndarray:
+    """Pixels of base-frame points seen by cameras at ``T_camera_base``: the one projection of selfcal.
+
+    ``p_camera = T_camera_base @ p_base``, ``(x, y) = p_camera[:2] / z``, OpenCV's distortion, then ``K``.
+    The simulator keeps an independent copy (:meth:`selfcal.sim.world.World.project`) on purpose.
+
+    Parameters
+    ----------
+    K : numpy.ndarray, shape (3, 3)
+    distortion : Distortion or numpy.ndarray of shape (4,) or None
+    T_camera_base : numpy.ndarray, shape (..., 4, 4)
+    points_base : numpy.ndarray, shape (N, 3)
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., N, 2)
+        NaN for points on or behind a camera's image plane.
+    """
+    coefficients = np.zeros(4) if distortion is None else distortion_vector(distortion) \
+        if isinstance(distortion, Distortion) else np.asarray(distortion, dtype=float)
+    T_camera_base = np.asarray(T_camera_base, dtype=float)
+    p = np.einsum("...ij,nj->...ni", T_camera_base[..., :3, :3], points_base) + T_camera_base[..., None, :3, 3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xy = p[..., :2] / p[..., 2:3]
+    pixels = normalized_to_pixels(K, distort_normalized(xy, coefficients))
+    pixels[~(p[..., 2] > 0)] = np.nan
+    return pixels
 
 
 def distort_normalized(xy: np.ndarray, coefficients: np.ndarray) -> np.ndarray:

@@ -120,6 +120,34 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
     return make_transform(R_inv, -np.einsum("...ij,...j->...i", R_inv, T[..., :3, 3]))
 
 
+def skew_matrix(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices ``[v]_x`` of vectors ``(..., 3)``, shape ``(..., 3, 3)``."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3) at rotation vectors ``(..., 3)``: ``exp(phi + d) ~ exp(J_l d) exp(phi)``."""
+    phi = np.asarray(phi, dtype=float)
+    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    W = skew_matrix(phi)
+    small = theta < 1e-6
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    return np.eye(3) + a * W + b * (W @ W)
+
+
+def exp_so3(phi: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)``."""
+    phi = np.asarray(phi, dtype=float)
+    return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
+
+
 def rotation_angle_deg(rotation: np.ndarray) -> float | np.ndarray:
     """Geodesic angle of rotations ``(..., 3, 3)`` in degrees."""
     rotation = np.asarray(rotation, dtype=float)

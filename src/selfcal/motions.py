@@ -12,7 +12,8 @@ translation, ``R_j`` of eq. (18) for a pure rotation, and ``(R_j, b_j)`` of eq. 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -26,6 +27,39 @@ ORIENTATION_TOLERANCE_DEG = 0.05
 POSITION_TOLERANCE_MM = 0.05
 
 
+class MotionKind(StrEnum):
+    """What a station's motion from the reference is."""
+
+    REFERENCE = "reference"
+    TRANSLATION = "translation"  # the flange orientation kept
+    ROTATION = "rotation"  # about the flange origin
+    GENERAL = "general"
+    REPEAT = "repeat"  # back at the reference pose within both tolerances: no motion at all
+
+
+#: The group name of each kind in results (``translations``, ...); the reference has none.
+GROUP_NAMES = {MotionKind.TRANSLATION: "translations", MotionKind.ROTATION: "rotations",
+               MotionKind.GENERAL: "general", MotionKind.REPEAT: "repeats"}
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """When a station counts as a pure translation or a pure rotation.
+
+    Attributes
+    ----------
+    orientation_deg : float
+        A station whose flange orientation differs from the reference by at most this angle is a pure
+        translation.
+    position_mm : float
+        Otherwise, a station whose flange origin is within this distance of the reference's is a pure
+        rotation about the flange origin; anything else is a general motion.
+    """
+
+    orientation_deg: float = ORIENTATION_TOLERANCE_DEG
+    position_mm: float = POSITION_TOLERANCE_MM
+
+
 @dataclass(frozen=True)
 class Motion:
     """The motion from the reference station to one station.
@@ -36,11 +70,9 @@ class Motion:
         Station name.
     index : int
         Station index in the session.
-    kind : str
-        ``"reference"``, ``"translation"``, ``"rotation"`` (about the flange origin), ``"general"``, or
-        ``"repeat"`` (back at the reference pose within both tolerances: no motion at all).
-    T_flange_ref : numpy.ndarray, shape (4, 4)
-        ``T_flangej_flange0``: reference-flange coordinates to this station's flange coordinates.
+    kind : MotionKind
+    T_flange_flangeref : numpy.ndarray, shape (4, 4)
+        ``T_flangej_flangeref``: reference-flange coordinates to this station's flange coordinates.
     angle_deg : float
         Rotation angle of the motion.
     displacement : float
@@ -49,67 +81,116 @@ class Motion:
 
     name: str
     index: int
-    kind: str
-    T_flange_ref: np.ndarray
+    kind: MotionKind
+    T_flange_flangeref: np.ndarray
     angle_deg: float
     displacement: float
 
     @property
     def R(self) -> np.ndarray:
         """The paper's ``R_j`` (3, 3)."""
-        return self.T_flange_ref[:3, :3]
+        return self.T_flange_flangeref[:3, :3]
 
     @property
     def b(self) -> np.ndarray:
         """The paper's ``b_j`` (3,), in the session's length unit."""
-        return self.T_flange_ref[:3, 3]
+        return self.T_flange_flangeref[:3, 3]
+
+    @property
+    def b_for_mount(self) -> np.ndarray:
+        """``b_j`` of eq. (22)-(23): zero for a pure rotation (the paper's eq. 22), ``b_j`` otherwise."""
+        return np.zeros(3) if self.kind == MotionKind.ROTATION else self.b
 
 
-def classify_motions(session: Session, *, orientation_tol_deg: float = ORIENTATION_TOLERANCE_DEG,
-                     position_tol_mm: float = POSITION_TOLERANCE_MM) -> list[Motion]:
-    """Classify every station's motion relative to the session's reference station.
+def classify_poses(T_base_flange: np.ndarray, reference_index: int, length_unit: str, *,
+                   names: list[str] | None = None, tolerances: Tolerances = Tolerances()) -> list[Motion]:
+    """Classify every pose's motion relative to the reference pose.
 
     Parameters
     ----------
-    session : Session
-    orientation_tol_deg : float
-        A station whose flange orientation differs from the reference by at most this angle is a pure
-        translation.
-    position_tol_mm : float
-        Otherwise, a station whose flange origin is within this distance of the reference's is a pure
-        rotation about the flange origin; anything else is a general motion.
+    T_base_flange : numpy.ndarray, shape (S, 4, 4)
+        Flange poses, translations in ``length_unit``.
+    reference_index : int
+    length_unit : str
+        ``"mm"`` or ``"m"``.
+    names : list of str, optional
+        Station names (default: the indices).
+    tolerances : Tolerances
 
     Returns
     -------
     list of Motion
-        One per station, in session order; the reference station has kind ``"reference"``.
+        One per pose, in order; the reference has kind ``reference``.
     """
-    position_tol = mm_to_length(position_tol_mm, session.length_unit)
-    T_ref = session.stations[session.reference_index].T_base_flange
+    position_tol = mm_to_length(tolerances.position_mm, length_unit)
+    names = names or [str(i) for i in range(len(T_base_flange))]
+    T_base_flangeref = T_base_flange[reference_index]
     motions = []
-    for index, station in enumerate(session.stations):
-        T_rel = invert_transform(station.T_base_flange) @ T_ref
-        angle = rotation_angle_deg(T_rel[:3, :3])
-        displacement = float(np.linalg.norm(station.T_base_flange[:3, 3] - T_ref[:3, 3]))
-        if index == session.reference_index:
-            kind = "reference"
-        elif angle <= orientation_tol_deg and displacement <= position_tol:
-            kind = "repeat"
-        elif angle <= orientation_tol_deg:
-            kind = "translation"
+    for index, T_base_flange_j in enumerate(T_base_flange):
+        T_flange_flangeref = invert_transform(T_base_flange_j) @ T_base_flangeref
+        angle = rotation_angle_deg(T_flange_flangeref[:3, :3])
+        displacement = float(np.linalg.norm(T_base_flange_j[:3, 3] - T_base_flangeref[:3, 3]))
+        if index == reference_index:
+            kind = MotionKind.REFERENCE
+        elif angle <= tolerances.orientation_deg and displacement <= position_tol:
+            kind = MotionKind.REPEAT
+        elif angle <= tolerances.orientation_deg:
+            kind = MotionKind.TRANSLATION
         elif displacement <= position_tol:
-            kind = "rotation"
+            kind = MotionKind.ROTATION
         else:
-            kind = "general"
-        motions.append(Motion(station.name, index, kind, T_rel, angle, displacement))
+            kind = MotionKind.GENERAL
+        motions.append(Motion(names[index], index, kind, T_flange_flangeref, angle, displacement))
     return motions
 
 
-def names_by_kind(motions: list[Motion]) -> dict[str, list[str]]:
-    """Station names grouped as ``{"translations": [...], "rotations": [...], "general": [...],
-    "repeats": [...]}``."""
-    return {
-        group: [m.name for m in motions if m.kind == kind]
-        for group, kind in (("translations", "translation"), ("rotations", "rotation"),
-                            ("general", "general"), ("repeats", "repeat"))
-    }
+@dataclass(frozen=True)
+class MotionPlan:
+    """A session's motions, classified once: what every method and check reads.
+
+    Attributes
+    ----------
+    motions : tuple of Motion
+        One per station, in session order.
+    reference_index : int
+    tolerances : Tolerances
+        The tolerances the motions were classified with.
+    """
+
+    motions: tuple[Motion, ...]
+    reference_index: int
+    tolerances: Tolerances = field(default_factory=Tolerances)
+
+    @classmethod
+    def of(cls, session: Session, tolerances: Tolerances = Tolerances()) -> MotionPlan:
+        """Classify every station of ``session`` relative to its reference station."""
+        motions = classify_poses(session.T_base_flange, session.reference_index, session.length_unit,
+                                 names=session.names, tolerances=tolerances)
+        return cls(tuple(motions), session.reference_index, tolerances)
+
+    def of_kind(self, *kinds: MotionKind) -> list[Motion]:
+        """The motions of the given kinds, in session order."""
+        return [m for m in self.motions if m.kind in kinds]
+
+    @property
+    def translations(self) -> list[Motion]:
+        """The pure translations."""
+        return self.of_kind(MotionKind.TRANSLATION)
+
+    @property
+    def rotating(self) -> list[Motion]:
+        """The motions that rotate the flange: pure rotations and general motions."""
+        return self.of_kind(MotionKind.ROTATION, MotionKind.GENERAL)
+
+    @property
+    def kinds(self) -> list[MotionKind]:
+        return [m.kind for m in self.motions]
+
+    def groups(self) -> dict[str, tuple[str, ...]]:
+        """Station names by group: ``{"translations": ..., "rotations": ..., "general": ..., "repeats": ...}``."""
+        return {group: tuple(m.name for m in self.motions if m.kind == kind) for kind, group in GROUP_NAMES.items()}
+
+
+def classify_motions(session: Session, *, tolerances: Tolerances = Tolerances()) -> list[Motion]:
+    """Classify every station's motion relative to the session's reference station (see :func:`classify_poses`)."""
+    return list(MotionPlan.of(session, tolerances).motions)

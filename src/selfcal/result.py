@@ -1,18 +1,148 @@
-"""The result of a calibration, as every method returns it."""
+"""The result of a calibration, as every method returns it: complete and immutable.
+
+:class:`Calibration` holds typed sub-records: :class:`Residuals`, :class:`Uncertainty`, :class:`FitReport`,
+:class:`Downweighted` observations and :class:`CalibrationWarning` with a :class:`WarningKind`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from selfcal.camera import Intrinsics
+from selfcal.camera import Distortion, Intrinsics
 from selfcal.geometry import invert_transform
 
 if TYPE_CHECKING:
     from selfcal.session import Session
-    from selfcal.solvers.uncertainty import Uncertainty
+
+
+class Verdict(StrEnum):
+    """How far a calibration can be trusted (see :mod:`selfcal.solvers.verdict`)."""
+
+    GOOD = "good"
+    POOR = "poor"
+    FAILED = "failed"
+
+
+class WarningKind(StrEnum):
+    """What a warning is about, so that code can select warnings without reading their text."""
+
+    REPEAT = "repeat"  # a station at the reference pose
+    OUTSIDE_IMAGE = "outside-image"  # image points outside the image
+    UNUSED_POINTS = "unused-points"  # points the method could not use
+    BEHIND_CAMERA = "behind-camera"  # the solution puts points behind the camera
+    PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
+
+
+@dataclass(frozen=True)
+class CalibrationWarning:
+    """A warning about a calibration: its kind and a message for a person."""
+
+    kind: WarningKind
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """A covariance of the calibration parameters in reporting units.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names; rotations carry ``_deg``.
+    covariance : numpy.ndarray, shape (n, n)
+    condition : float
+        Condition number of the column-scaled normal matrix the covariance came from.
+    """
+
+    names: tuple[str, ...]
+    covariance: np.ndarray
+    condition: float
+
+    @property
+    def std(self) -> dict[str, float]:
+        """Standard deviation of each parameter."""
+        return dict(zip(self.names, np.sqrt(np.clip(np.diag(self.covariance), 0, None)).tolist()))
+
+    def _block_norm(self, prefix: str) -> float:
+        index = [i for i, n in enumerate(self.names) if n.startswith(prefix)]
+        return float(np.sqrt(np.trace(self.covariance[np.ix_(index, index)])))
+
+    @property
+    def rotation_std_deg(self) -> float:
+        """RMS of the hand-eye rotation angle error: sqrt of the trace of the rotation block, degrees."""
+        return self._block_norm("rotation_")
+
+    @property
+    def translation_std(self) -> float:
+        """RMS of the hand-eye translation error vector's length: sqrt of the trace of its block."""
+        return self._block_norm("translation_")
+
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """Facts about a refinement (method ``refined``).
+
+    Attributes
+    ----------
+    converged : bool
+    iterations : int
+        Function evaluations.
+    dof : int
+        Degrees of freedom of the residuals.
+    noise_estimate_px : float
+        The image noise the residuals imply.
+    pixel_noise_px : float
+        The expected image noise the fit was weighted with.
+    loss : str
+    loss_scale_px : float
+    skew : str
+        ``"zero"`` or ``"free"``.
+    distortion : str
+        The distortion model.
+    robot_noise : tuple of float or None
+        ``(mm, deg)`` of the flange poses, when modelled.
+    """
+
+    converged: bool
+    iterations: int
+    dof: int
+    noise_estimate_px: float
+    pixel_noise_px: float
+    loss: str
+    loss_scale_px: float
+    skew: str
+    distortion: str
+    robot_noise: tuple[float, float] | None
+
+    def as_dict(self) -> dict:
+        """The fields by name, as the result file writes them."""
+        return {"converged": self.converged, "iterations": self.iterations, "dof": self.dof,
+                "noise_estimate_px": self.noise_estimate_px, "pixel_noise_px": self.pixel_noise_px,
+                "loss": str(self.loss), "loss_scale_px": self.loss_scale_px, "skew": self.skew,
+                "distortion": str(self.distortion),
+                "robot_noise": None if self.robot_noise is None else list(self.robot_noise)}
+
+
+@dataclass(frozen=True)
+class Downweighted:
+    """An observation a robust loss down-weighted."""
+
+    station: str
+    point: str
+    residual_px: float
+    weight: float
+
+    def as_dict(self) -> dict:
+        return {"station": self.station, "point": self.point, "residual_px": self.residual_px,
+                "weight": self.weight}
 
 
 @dataclass(frozen=True)
@@ -52,9 +182,12 @@ class Residuals:
                    count=int(len(squared)))
 
 
-@dataclass
+@dataclass(frozen=True)
 class Calibration:
     """Camera intrinsics and hand-eye transform estimated from one session.
+
+    :func:`selfcal.solvers.calibrate` returns it complete (residuals, plan warnings and verdict filled in);
+    a method returns it without the verdict, and ``dataclasses.replace`` adds what comes after.
 
     Attributes
     ----------
@@ -67,25 +200,25 @@ class Calibration:
     length_unit : str
     reference : str
         The reference station.
-    stations : dict of str to list of str
-        Station names by motion kind: ``translations``, ``rotations``, ``general`` (and ``repeats``,
-        stations at the reference pose).
-    warnings : list of str
-    distortion : dict of str to float
-        Estimated lens distortion (OpenCV's ``k1, k2, p1, p2``; absent ones are 0).
+    motion_groups : dict of str to tuple of str
+        Station names by motion kind: ``translations``, ``rotations``, ``general`` and ``repeats``
+        (stations at the reference pose).
+    warnings : tuple of CalibrationWarning
+    distortion : Distortion
+        Estimated lens distortion (OpenCV's model; ``none`` for the linear methods).
     uncertainty : Uncertainty or None
         Covariance of the calibration parameters (method ``refined``).
     residuals : Residuals or None
         Reprojection residuals.
-    downweighted : list of dict
-        Observations a robust loss down-weighted: station, point, residual_px, weight.
+    downweighted : tuple of Downweighted
+        Observations a robust loss down-weighted, largest first.
     points_base : numpy.ndarray or None, shape (N, 3)
         Estimated scene points in the base frame (NaN for points the method could not place).
-    fit : dict
-        Facts about the fit (convergence, degrees of freedom, options).
-    verdict : str or None
-        ``good``, ``poor`` or ``failed``.
-    verdict_reasons : list of str
+    fit : FitReport or None
+        Facts about the refinement (method ``refined``).
+    verdict : Verdict or None
+        ``good``, ``poor`` or ``failed`` (None until judged).
+    verdict_reasons : tuple of str
     """
 
     method: str
@@ -93,16 +226,16 @@ class Calibration:
     T_flange_camera: np.ndarray
     length_unit: str
     reference: str
-    stations: dict[str, list[str]]
-    warnings: list[str] = field(default_factory=list)
-    distortion: dict[str, float] = field(default_factory=dict)
+    motion_groups: dict[str, tuple[str, ...]]
+    warnings: tuple[CalibrationWarning, ...] = ()
+    distortion: Distortion = field(default_factory=Distortion)
     uncertainty: Uncertainty | None = None
     residuals: Residuals | None = None
-    downweighted: list[dict] = field(default_factory=list)
+    downweighted: tuple[Downweighted, ...] = ()
     points_base: np.ndarray | None = None
-    fit: dict = field(default_factory=dict)
-    verdict: str | None = None
-    verdict_reasons: list[str] = field(default_factory=list)
+    fit: FitReport | None = None
+    verdict: Verdict | None = None
+    verdict_reasons: tuple[str, ...] = ()
 
     @property
     def K(self) -> np.ndarray:

@@ -94,6 +94,38 @@ class Session:
         """All image points, ``(S, N, 2)``, NaN where not seen."""
         return np.stack([station.points_px for station in self.stations])
 
+    @classmethod
+    def from_arrays(cls, T_base_flange: np.ndarray, points_px: np.ndarray, *, length_unit: str,
+                    image_size: tuple[int, int], names: list[str] | None = None, reference: str | None = None,
+                    point_names: tuple[str, ...] = (), images: list[str] | None = None,
+                    source: str | None = None) -> Session:
+        """A session from stacked poses and points.
+
+        Parameters
+        ----------
+        T_base_flange : numpy.ndarray, shape (S, 4, 4)
+            Flange poses, translations in ``length_unit``.
+        points_px : numpy.ndarray, shape (S, N, 2)
+            Image points, NaN where not seen.
+        length_unit : str
+        image_size : tuple of int
+            ``(width, height)``.
+        names : list of str, optional
+            Station names (default ``"0"``, ``"1"``, ...).
+        reference : str, optional
+            The reference station (default the first).
+        point_names : tuple of str
+        images : list of str, optional
+            Image file of each station.
+        source : str, optional
+        """
+        names = list(names) if names is not None else [str(i) for i in range(len(T_base_flange))]
+        images = list(images) if images is not None else [None] * len(names)
+        stations = tuple(Station(name, np.asarray(T_base_flange[i], dtype=float), np.asarray(points_px[i], dtype=float),
+                                 images[i]) for i, name in enumerate(names))
+        return cls(stations, names[0] if reference is None else reference, length_unit, tuple(image_size),
+                   tuple(point_names), source)
+
     def label(self) -> str:
         """How messages name this session."""
         return self.source or "<session>"

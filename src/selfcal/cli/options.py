@@ -1,4 +1,5 @@
-"""Priors from the command line: ``--prior-intrinsics fu,fv,u0,v0`` and ``--prior-mount``.
+"""Options that several commands share: station tolerances, robot noise, and the priors
+``--prior-intrinsics fu,fv,u0,v0`` and ``--prior-mount``.
 
 ``--prior-mount`` is either ``CONVENTION:v1,v2,...`` (a ``T_flange_camera`` written in any pose
 convention, in the session's units), or the path of a ``selfcal-result/1`` file whose
@@ -9,13 +10,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import click
 import numpy as np
 
-from selfcal.errors import InputError
-from selfcal.geometry import pose_to_transform
-from selfcal.io.session_file import read_structured_file
-from selfcal.session import Session
-from selfcal.solvers.refine import Prior
+from selfcal.errors import InputError, SelfcalError
+from selfcal.geometry import parse_pose_convention, pose_to_transform
+from selfcal.io.structured import read_structured_file
+from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Tolerances
+from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.units import LENGTH_UNITS_IN_MM
 
 
@@ -39,8 +41,8 @@ def parse_prior_intrinsics(text: str) -> np.ndarray:
     return np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
 
 
-def parse_prior_mount(text: str, session: Session, angle_unit: str = "deg") -> np.ndarray:
-    """A ``T_flange_camera`` from ``CONVENTION:values`` or a result file, in the session's length unit."""
+def parse_prior_mount(text: str, length_unit: str, angle_unit: str = "deg") -> np.ndarray:
+    """A ``T_flange_camera`` from ``CONVENTION:values`` or a result file, in ``length_unit``."""
     path = Path(text)
     if path.is_file():
         data = read_structured_file(path)
@@ -50,7 +52,7 @@ def parse_prior_mount(text: str, session: Session, angle_unit: str = "deg") -> n
         unit = data.get("units", {}).get("length")
         if unit not in LENGTH_UNITS_IN_MM:
             raise InputError(f"--prior-mount: {path} names no length unit")
-        T[:3, 3] *= LENGTH_UNITS_IN_MM[unit] / LENGTH_UNITS_IN_MM[session.length_unit]
+        T[:3, 3] *= LENGTH_UNITS_IN_MM[unit] / LENGTH_UNITS_IN_MM[length_unit]
         return T
     convention, sep, values = text.partition(":")
     if not sep:
@@ -63,11 +65,66 @@ def parse_prior_mount(text: str, session: Session, angle_unit: str = "deg") -> n
         raise InputError(f"--prior-mount: {error}") from None
 
 
-def parse_prior(session: Session, intrinsics: str | None, mount: str | None,
+def parse_prior(length_unit: str, intrinsics: str | None, mount: str | None,
                 angle_unit: str = "deg") -> Prior | None:
-    """Both priors, or None when neither is given."""
+    """Both priors (the mount's translation in ``length_unit``), or None when neither is given."""
     if intrinsics is None and mount is None:
         return None
     if intrinsics is None or mount is None:
         raise InputError("give both --prior-intrinsics and --prior-mount to start from a prior")
-    return Prior(K=parse_prior_intrinsics(intrinsics), T_flange_camera=parse_prior_mount(mount, session, angle_unit))
+    return Prior(K=parse_prior_intrinsics(intrinsics), T_flange_camera=parse_prior_mount(mount, length_unit, angle_unit))
+
+
+def tolerance_options(command):
+    """``--orientation-tol-deg`` and ``--position-tol-mm``, given to the command as ``tolerances``."""
+    def to_tolerances(function):
+        def wrapper(*args, orientation_tol_deg, position_tol_mm, **kwargs):
+            return function(*args, tolerances=Tolerances(orientation_tol_deg, position_tol_mm), **kwargs)
+        wrapper.__name__, wrapper.__doc__ = function.__name__, function.__doc__
+        return wrapper
+
+    command = to_tolerances(command)
+    command = click.option("--orientation-tol-deg", type=float, default=ORIENTATION_TOLERANCE_DEG,
+                           show_default=True,
+                           help="Largest orientation change of a station still treated as a pure translation.")(command)
+    return click.option("--position-tol-mm", type=float, default=POSITION_TOLERANCE_MM, show_default=True,
+                        help="Largest flange-origin displacement of a station still treated as a pure "
+                             "rotation.")(command)
+
+
+def prior_options(command):
+    """``--prior-intrinsics`` and ``--prior-mount``."""
+    command = click.option("--prior-mount", default=None, metavar="CONVENTION:VALUES|RESULT.json",
+                           help="Start from this T_flange_camera: a pose in any pose convention (session length "
+                                "unit, degrees), e.g. xyz_rotvec:57.7,-33.9,-42.3,0.1,0.5,90.6, or a selfcal "
+                                "result file.")(command)
+    return click.option("--prior-intrinsics", default=None, metavar="FU,FV,U0,V0",
+                        help="Start from these intrinsics (with --prior-mount), e.g. without pure "
+                             "translations.")(command)
+
+
+def pixel_noise_option(help_text: str):
+    return click.option("--pixel-noise", type=click.FloatRange(min=0, min_open=True), default=PIXEL_NOISE_PX,
+                        show_default=True, metavar="PX", help=help_text)
+
+
+def robot_noise(ctx, param, value):
+    """Parse ``MM,DEG``."""
+    if value is None:
+        return None
+    try:
+        mm, deg = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: write MM,DEG, for example 0.05,0.01") from None
+    if not (mm > 0 and deg > 0):
+        raise click.BadParameter(f"{value!r}: both numbers must be positive")
+    return mm, deg
+
+
+def pose_convention(ctx, param, value):
+    """Check a pose convention name."""
+    try:
+        parse_pose_convention(value)
+    except SelfcalError as error:
+        raise click.BadParameter(str(error)) from None
+    return value

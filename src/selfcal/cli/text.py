@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.camera import Intrinsics
-from selfcal.geometry import rotation_difference_deg
+from selfcal.geometry import invert_transform, rotation_difference_deg
 from selfcal.result import Calibration
 
 _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
@@ -33,7 +33,7 @@ def _se(std: dict | None, name: str, scale: float = 1.0) -> str:
 def format_calibration(calibration: Calibration, *, session: str) -> str:
     """A readable table of one calibration: values with standard errors, residuals, verdict, warnings."""
     unit = calibration.length_unit
-    stations = calibration.stations
+    stations = calibration.motion_groups
     std = calibration.uncertainty.std if calibration.uncertainty is not None else None
     lines = [
         f"session  {session}",
@@ -48,9 +48,9 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
     ]
     for name, value in calibration.intrinsics.as_dict().items():
         lines.append(f"  {name:<6}{value:14.4f}{_se(std, name)}")
-    if any(calibration.distortion.values()):
+    if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
-        for name, value in calibration.distortion.items():
+        for name, value in calibration.distortion.as_dict().items():
             lines.append(f"  {name:<6}{value:14.6f}{_se(std, name)}")
     T = calibration.T_flange_camera
     lines += [
@@ -80,7 +80,7 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
                                              list(residuals.per_point.items())[:12])]
     if calibration.downweighted:
         lines.append(f"down-weighted by the robust loss: {len(calibration.downweighted)} observation(s)")
-        lines += [f"  {d['station']} point {d['point']}: {d['residual_px']:.3g} px, weight {d['weight']:.2g}"
+        lines += [f"  {d.station} point {d.point}: {d.residual_px:.3g} px, weight {d.weight:.2g}"
                   for d in calibration.downweighted[:10]]
     lines += ["", "warnings: " + ("none" if not calibration.warnings else "")]
     lines += [f"  - {w}" for w in calibration.warnings]
@@ -103,16 +103,16 @@ def format_comparison(calibration: Calibration, *, K_true: np.ndarray, T_flange_
 
     for name in _INTRINSICS:
         row(f"{name} (px)", estimate[name], truth[name], name)
-    T, T_true = calibration.T_flange_camera, T_flange_camera_true
-    for axis, est, true in zip("xyz", T[:3, 3], T_true[:3, 3]):
+    T_flange_camera, T_flange_camera_true = calibration.T_flange_camera, T_flange_camera_true
+    for axis, est, true in zip("xyz", T_flange_camera[:3, 3], T_flange_camera_true[:3, 3]):
         row(f"T_flange_camera t{axis} ({unit})", est, true, f"translation_{axis}")
-    for axis, est, true in zip("xyz", _rotvec_deg(T), _rotvec_deg(T_true)):
+    for axis, est, true in zip("xyz", _rotvec_deg(T_flange_camera), _rotvec_deg(T_flange_camera_true)):
         row(f"T_flange_camera rotvec {axis} (deg)", est, true)
-    pm, pm_true = calibration.T_camera_flange[:3, 3], np.linalg.inv(T_true)[:3, 3]
+    pm, pm_true = calibration.T_camera_flange[:3, 3], invert_transform(T_flange_camera_true)[:3, 3]
     for axis, est, true in zip("xyz", pm, pm_true):
         row(f"paper's pm {axis} ({unit})", est, true)
-    angle = rotation_difference_deg(T[:3, :3], T_true[:3, :3])
-    distance = float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]))
+    angle = rotation_difference_deg(T_flange_camera[:3, :3], T_flange_camera_true[:3, :3])
+    distance = float(np.linalg.norm(T_flange_camera[:3, 3] - T_flange_camera_true[:3, 3]))
     summary = f"  hand-eye rotation error {angle:.3g} deg, translation error {distance:.3g} {unit}"
     if calibration.uncertainty is not None:
         summary += (f" (standard errors {calibration.uncertainty.rotation_std_deg:.3g} deg, "

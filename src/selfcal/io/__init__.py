@@ -1,1 +1,1 @@
-"""File formats: sessions, results, truth files."""
+"""File formats: JSON/YAML with located errors, sessions, robot pose files, results."""

@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import csv
 import re
+from glob import glob
 from pathlib import Path
 
 import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.geometry import parse_pose_convention, pose_to_transform
+from selfcal.io.structured import read_structured_file
 
 POSE_FORMATS = ("rowmajor4x4", "visp_yaml", "csv:<convention>")
 
@@ -75,15 +77,14 @@ def read_rowmajor4x4(path: str | Path) -> np.ndarray:
 
 def read_visp_pose(path: str | Path) -> np.ndarray:
     """A ViSP pose file: translation in metres, then theta-u in radians. Returns ``T (4, 4)`` in metres."""
-    from selfcal.io.session_file import read_structured_file
-
     data = read_structured_file(path)
+    not_visp = InputError(f"{path}: not a ViSP pose (rows: 6, cols: 1, data: six rows of one number)")
     try:
         values = [float(np.ravel(row)[0]) for row in data["data"]]
-        if data.get("rows") != 6 or len(values) != 6:
-            raise ValueError
     except (TypeError, KeyError, ValueError, IndexError):
-        raise InputError(f"{path}: not a ViSP pose (rows: 6, cols: 1, data: six rows of one number)") from None
+        raise not_visp from None
+    if data.get("rows") != 6 or len(values) != 6:
+        raise not_visp
     try:
         return pose_to_transform(values, "xyz_rotvec", degrees=False)
     except InputError as error:
@@ -165,3 +166,39 @@ def read_poses(source: str, pose_format: str, *, angle_unit: str | None = None) 
         poses, names = read_pose_csv(source, convention, degrees=angle_unit != "rad")
         return poses, names, None
     raise InputError(f"unknown pose format {pose_format!r}; use one of {', '.join(POSE_FORMATS)}")
+
+
+def pair_images_with_poses(image_glob: str, poses_source: str, pose_format: str, *,
+                           angle_unit: str | None = None) -> tuple[list[Path], np.ndarray, str | None]:
+    """The images matching ``image_glob`` with their poses.
+
+    Images are sorted by name with digits as numbers; they pair with the poses by the CSV's ``image``
+    column when it has one (by file name or stem), else in line order, and then the counts must match.
+
+    Returns
+    -------
+    images : list of pathlib.Path
+    poses : numpy.ndarray, shape (S, 4, 4)
+        ``T_base_flange`` of each image.
+    length_unit : str or None
+        The unit the pose format defines, if any.
+
+    Raises
+    ------
+    InputError
+        No image matches, an image has no pose, or the counts differ.
+    """
+    images = sorted((Path(p) for p in glob(image_glob)), key=natural_key)
+    if not images:
+        raise InputError(f"--images {image_glob!r}: no file matches")
+    poses, names, unit = read_poses(poses_source, pose_format, angle_unit=angle_unit)
+    if names is not None:
+        by_name = {name: i for i, name in enumerate(names)}
+        missing = [p.name for p in images if p.name not in by_name and p.stem not in by_name]
+        if missing:
+            raise InputError(f"{poses_source}: no pose row names image {missing[0]} (column 'image')")
+        poses = np.array([poses[by_name.get(p.name, by_name.get(p.stem))] for p in images])
+    elif len(poses) != len(images):
+        raise InputError(f"{len(images)} images match {image_glob!r} but {poses_source} holds {len(poses)} poses; "
+                         "images pair with poses by sorted file name and line order, so the counts must match")
+    return images, poses, unit

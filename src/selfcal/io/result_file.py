@@ -1,4 +1,4 @@
-"""``selfcal-result/1`` (a calibration) and ``selfcal-truth/1`` (a simulated world's truth) as JSON.
+"""``selfcal-result/1``: a calibration as JSON (the simulator's truth files are :mod:`selfcal.sim.truth_file`).
 
 A result::
 
@@ -29,18 +29,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfcal.camera import Intrinsics, distortion_vector
-from selfcal.errors import InputError
-from selfcal.io.session_file import read_structured_file
 from selfcal.result import Calibration
-from selfcal.sim.world import World
-from selfcal.units import mm_to_length
 
 RESULT_FORMAT = "selfcal-result/1"
-TRUTH_FORMAT = "selfcal-truth/1"
 
 
-def _matrix(a: np.ndarray) -> list:
+def matrix_to_list(a: np.ndarray) -> list:
+    """A matrix as nested lists of floats, for JSON."""
     return np.asarray(a, dtype=float).tolist()
 
 
@@ -69,51 +64,23 @@ def result_to_dict(calibration: Calibration, *, session: str, point_names=None) 
         "session": session,
         "units": {"length": calibration.length_unit, "angle": "deg"},
         "intrinsics": calibration.intrinsics.as_dict(),
-        "K": _matrix(calibration.K),
-        "T_flange_camera": _matrix(calibration.T_flange_camera),
-        "T_camera_flange": _matrix(calibration.T_camera_flange),
-        "stations": {"reference": calibration.reference, **calibration.stations},
-        "distortion": {"model": calibration.fit.get("distortion", "none"),
-                       **dict(zip(("k1", "k2", "p1", "p2"), distortion_vector(calibration.distortion).tolist()))},
+        "K": matrix_to_list(calibration.K),
+        "T_flange_camera": matrix_to_list(calibration.T_flange_camera),
+        "T_camera_flange": matrix_to_list(calibration.T_camera_flange),
+        "stations": {"reference": calibration.reference,
+                     **{group: list(names) for group, names in calibration.motion_groups.items()}},
+        "distortion": {"model": str(calibration.distortion.model),
+                       **dict(zip(("k1", "k2", "p1", "p2"), calibration.distortion.vector.tolist()))},
         "std_errors": None if uncertainty is None else uncertainty.std,
         "covariance": None if uncertainty is None else {"parameters": list(uncertainty.names),
-                                                        "matrix": _matrix(uncertainty.covariance)},
+                                                        "matrix": matrix_to_list(uncertainty.covariance)},
         "residuals": None if residuals is None else {
             "rms_px": residuals.rms_px, "max_px": residuals.max_px, "count": residuals.count,
             "per_station": residuals.per_station, "per_point": residuals.per_point},
-        "verdict": calibration.verdict,
+        "verdict": None if calibration.verdict is None else str(calibration.verdict),
         "verdict_reasons": list(calibration.verdict_reasons),
-        "downweighted": list(calibration.downweighted),
+        "downweighted": [d.as_dict() for d in calibration.downweighted],
         "points_base": points,
-        "fit": dict(calibration.fit),
-        "warnings": list(calibration.warnings),
+        "fit": {} if calibration.fit is None else calibration.fit.as_dict(),
+        "warnings": [w.message for w in calibration.warnings],
     })
-
-
-def truth_to_dict(world: World, *, length_unit: str = "mm", extra: dict | None = None) -> dict:
-    """The ``selfcal-truth/1`` object of a simulated world, lengths in ``length_unit``."""
-    scale = mm_to_length(1.0, length_unit)
-    T_flange_camera = world.T_flange_camera.copy()
-    T_flange_camera[:3, 3] *= scale
-    return {
-        "format": TRUTH_FORMAT,
-        "units": {"length": length_unit, "angle": "deg"},
-        "intrinsics": Intrinsics.from_K(world.K).as_dict(),
-        "K": _matrix(world.K),
-        "T_flange_camera": _matrix(T_flange_camera),
-        "T_camera_flange": _matrix(np.linalg.inv(T_flange_camera)),
-        "points_base": _matrix(world.points_base * scale),
-        "stations": {name: kind for name, kind in zip(world.names, world.kinds)},
-        **world.notes,
-        **(extra or {}),
-    }
-
-
-def load_truth(path) -> dict:
-    """Read a ``selfcal-truth/1`` file; matrices come back as arrays."""
-    data = read_structured_file(path)
-    if not isinstance(data, dict) or data.get("format") != TRUTH_FORMAT:
-        raise InputError(f"{path}: not a {TRUTH_FORMAT} file")
-    for key in ("K", "T_flange_camera", "T_camera_flange", "points_base"):
-        data[key] = np.asarray(data[key], dtype=float)
-    return data

@@ -20,14 +20,13 @@ station and the field.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from selfcal.errors import InputError
+from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
 from selfcal.session import Session, Station
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
@@ -36,37 +35,6 @@ FORMAT = "selfcal-session/1"
 _TOP_KEYS = {"format", "units", "pose_convention", "image_size", "reference", "point_names", "stations",
              "comment"}
 _STATION_KEYS = {"name", "flange_pose", "points", "image"}
-
-
-def read_structured_file(path: str | Path) -> object:
-    """Parse a JSON or YAML file (by suffix; anything else is tried as JSON, then YAML).
-
-    Raises
-    ------
-    InputError
-        If the file cannot be read or parsed; the message names the file and, where known, the line.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot read the file ({error.strerror or error})") from None
-    suffix = path.suffix.lower()
-    if suffix != ".yaml" and suffix != ".yml":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as error:
-            if suffix == ".json":
-                raise InputError(
-                    f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})"
-                ) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise InputError(f"{path}: not valid YAML{where}: {problem}") from None
 
 
 def load_session(path: str | Path) -> Session:
@@ -230,17 +198,6 @@ def session_to_dict(session: Session, *, pose_convention: str = "xyz_quat_wxyz",
         "stations": stations,
     }
     return data
-
-
-def write_structured_file(data: object, path: str | Path) -> None:
-    """Write ``data`` as JSON (``.json``) or YAML (anything else)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".json":
-        text = json.dumps(data, indent=1) + "\n"
-    else:
-        text = yaml.safe_dump(data, default_flow_style=None, sort_keys=False, width=120)
-    path.write_text(text, encoding="utf-8")
 
 
 def write_session(session: Session, path: str | Path, *, pose_convention: str = "xyz_quat_wxyz",

@@ -1,9 +1,13 @@
-"""Monte-Carlo trials of the calibration methods on a simulated world.
+"""Monte-Carlo trials of the calibration methods on simulated worlds: the one trial runner of selfcal.
+
+:func:`run_trials` calibrates a batch of noisy observations with each method: ``sun2017`` and ``linear``
+either batched with the station roles the simulation planned (as the paper simulates them) or per trial
+with the roles the recorded poses give, ``refined`` always per trial.
 
 Errors are signed, estimate minus truth: intrinsics in pixels; the hand-eye rotation as the rotation
 vector of ``R_true^T R_est`` about the camera axes (degrees) and its angle; the hand-eye translation
 (camera position in the flange frame) per axis and as a length. The same quantities are what
-:class:`~selfcal.solvers.uncertainty.Uncertainty` reports, so errors, standard errors and the Cramér-Rao
+:class:`~selfcal.result.Uncertainty` reports, so errors, standard errors and the Cramér-Rao
 bound line up parameter by parameter.
 """
 
@@ -15,16 +19,21 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.errors import SelfcalError
-from selfcal.result import Calibration
-from selfcal.sim.world import World
+from selfcal.motions import MotionPlan
+from selfcal.result import Uncertainty
+from selfcal.sim.world import World, noisy_observations
 from selfcal.solvers import METHODS
-from selfcal.solvers.uncertainty import Uncertainty, cramer_rao_bound
+from selfcal.solvers.options import Method, Options, options_for
+from selfcal.solvers.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
+from selfcal.solvers.uncertainty import cramer_rao_bound
 
 #: Scalar parameters compared with standard errors and the bound.
 SCALARS = ("fu", "fv", "skew", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg",
            "translation_x", "translation_y", "translation_z")
 #: Every reported quantity: the scalars, the rotation angle and the translation length.
 QUANTITIES = (*SCALARS, "rotation_deg", "translation")
+#: The batched form of the linear methods.
+BATCHED = {Method.SUN2017: solve_sun2017_batch, Method.LINEAR: solve_linear_batch}
 
 
 def errors_of(K: np.ndarray, T_flange_camera: np.ndarray, world: World) -> dict[str, float]:
@@ -41,11 +50,6 @@ def errors_of(K: np.ndarray, T_flange_camera: np.ndarray, world: World) -> dict[
     return {name: float(value) for name, value in errors.items()}
 
 
-def calibration_errors(calibration: Calibration, world: World) -> dict[str, float]:
-    """Signed errors of a calibration against the world's truth (see the module docstring)."""
-    return errors_of(calibration.K, calibration.T_flange_camera, world)
-
-
 def bound_of(bound: Uncertainty) -> dict[str, float]:
     """The bound's standard deviation of every quantity (``rotation_deg`` and ``translation`` as RMS)."""
     return {**bound.std, "rotation_deg": bound.rotation_std_deg, "translation": bound.translation_std}
@@ -53,7 +57,15 @@ def bound_of(bound: Uncertainty) -> dict[str, float]:
 
 @dataclass
 class TrialResults:
-    """Errors (and, where the method reports them, standard errors) of one method over the trials."""
+    """Errors (and, where the method reports them, standard errors) of one method over the trials.
+
+    Attributes
+    ----------
+    errors, std_errors : list of dict of str to float
+        Per successful trial, by quantity (see :data:`QUANTITIES`).
+    failures : int
+        Trials the method refused.
+    """
 
     errors: list[dict[str, float]] = field(default_factory=list)
     std_errors: list[dict[str, float]] = field(default_factory=list)
@@ -72,42 +84,79 @@ class TrialResults:
         return float(np.mean(np.abs(errors) <= std))
 
 
-def run_trials(world: World, *, methods: dict[str, dict], trials: int, rng: np.random.Generator,
-               image_noise_px: float = 0.0, motion_noise_mm: float = 0.0,
-               rotation_noise_deg: float = 0.0) -> dict[str, TrialResults]:
-    """Simulate ``trials`` noisy sessions of ``world`` and calibrate each with every method.
+@dataclass
+class LevelResult:
+    """Every method's trial results at one level of an experiment, and the bound."""
+
+    methods: dict[str, TrialResults] = field(default_factory=dict)
+    bound: dict[str, float] | None = None
+
+
+def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, methods: dict,
+               planned_roles: bool = False, progress=lambda: None) -> dict[str, TrialResults]:
+    """Calibrate every trial of a batch with every method.
 
     Parameters
     ----------
-    world : World
+    worlds : list of World
+        The truth of each trial, or one world for all.
+    points : numpy.ndarray, shape (B, S, N, 2)
+        Observed image points of each trial.
+    poses : numpy.ndarray, shape (B, S, 4, 4)
+        Recorded flange poses of each trial, millimetres.
     methods : dict
-        Method name to its options, e.g. ``{"refined": {"skew": "free"}}``.
-    trials : int
-    rng : numpy.random.Generator
-    image_noise_px, motion_noise_mm, rotation_noise_deg : float
-        Noise of each trial (see :meth:`World.to_session`).
+        Method name to its :class:`~selfcal.solvers.options.Options` or their fields by name, e.g.
+        ``{"refined": {"skew": True}}``.
+    planned_roles : bool
+        Run ``sun2017`` and ``linear`` batched with the station roles of ``worlds[0].kinds`` instead of
+        classifying each trial's recorded poses.
+    progress : callable
+        Called once per trial of a method run per trial.
 
     Returns
     -------
     dict of str to TrialResults
         A trial that a method refuses (degenerate under that noise) counts as a failure.
     """
-    results = {name: TrialResults() for name in methods}
-    for _ in range(trials):
-        session = world.to_session(rng=rng, image_noise_px=image_noise_px, motion_noise_mm=motion_noise_mm,
-                                   rotation_noise_deg=rotation_noise_deg)
-        for name, options in methods.items():
+    results = {}
+    for name, options in methods.items():
+        method = Method.parse(name)
+        options = options if isinstance(options, Options) else options_for(method, **options)
+        result = results[name] = TrialResults()
+        if planned_roles and method in BATCHED:
+            extra = {"image_size": worlds[0].image_size} if method == Method.LINEAR else {}
+            with np.errstate(all="ignore"):
+                K, T = BATCHED[method](*planned_inputs(worlds[0].kinds, points, poses), **extra)
+            good = np.all(np.isfinite(K), axis=(1, 2)) & np.all(np.isfinite(T), axis=(1, 2))
+            result.errors = [errors_of(K[b], T[b], worlds[b % len(worlds)]) for b in np.flatnonzero(good)]
+            result.failures = int((~good).sum())
+            continue
+        for b in range(len(points)):
+            world = worlds[b % len(worlds)]
+            session = world.session_of(points[b], poses[b])
             try:
-                calibration = METHODS[name](session, **options)
+                calibration = METHODS[method](session, MotionPlan.of(session, options.tolerances), options)
             except SelfcalError:
-                results[name].failures += 1
+                result.failures += 1
                 continue
-            results[name].errors.append(calibration_errors(calibration, world))
+            finally:
+                progress()
+            result.errors.append(errors_of(calibration.K, calibration.T_flange_camera, world))
             if calibration.uncertainty is not None:
-                u = calibration.uncertainty
-                results[name].std_errors.append({**u.std, "rotation_deg": u.rotation_std_deg,
-                                                 "translation": u.translation_std})
+                result.std_errors.append(bound_of(calibration.uncertainty))
     return results
+
+
+def simulate_trials(world: World, *, methods: dict, trials: int, rng: np.random.Generator,
+                    image_noise_px: float = 0.0, motion_noise_mm: float = 0.0,
+                    rotation_noise_deg: float = 0.0) -> dict[str, TrialResults]:
+    """Simulate ``trials`` noisy sessions of ``world`` (:meth:`World.to_session`, one after the other from
+    ``rng``) and calibrate each with every method (:func:`run_trials`, the roles from the recorded poses)."""
+    draws = [noisy_observations(world, 1, rng, image_noise_px=image_noise_px, motion_noise_mm=motion_noise_mm,
+                                rotation_noise_deg=rotation_noise_deg) for _ in range(trials)]
+    points = np.concatenate([d[0] for d in draws])
+    poses = np.concatenate([d[1] for d in draws])
+    return run_trials([world], points, poses, methods=methods)
 
 
 def world_bound(world: World, *, image_noise_px: float, skew: bool = True,

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import DegenerateError
+from selfcal.geometry import make_transform
 
 HAND_EYE_METHODS = {
     "tsai": cv2.CALIB_HAND_EYE_TSAI,
@@ -22,6 +23,9 @@ HAND_EYE_METHODS = {
     "andreff": cv2.CALIB_HAND_EYE_ANDREFF,
     "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS,
 }
+
+#: ``calibrateCamera`` flags for a lens without distortion (every coefficient fixed at zero).
+NO_DISTORTION = cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST
 
 
 @dataclass(frozen=True)
@@ -37,8 +41,8 @@ class BoardCalibration:
         ``calibrateCamera``'s RMS reprojection error.
     T_camera_board : numpy.ndarray, shape (S, 4, 4)
         Board pose at each used station.
-    T_flange_camera : dict of str to numpy.ndarray
-        Hand-eye result of each OpenCV method.
+    T_flange_camera : dict of str to numpy.ndarray or None
+        Hand-eye result of each OpenCV method (None where it failed).
     stations : list of int
         Indices of the stations used (those where the board was found).
     """
@@ -52,9 +56,9 @@ class BoardCalibration:
 
 
 def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_base_flange: np.ndarray,
-                         image_size: tuple[int, int], *, min_corners: int = 6,
-                         flags: int = 0) -> BoardCalibration:
-    """Run OpenCV's board pipeline.
+                         image_size: tuple[int, int], *, min_corners: int = 6, flags: int = 0,
+                         board_poses_by_pnp: bool = False) -> BoardCalibration:
+    """Run OpenCV's board pipeline: ``calibrateCamera``, then ``calibrateHandEye`` with each of its methods.
 
     Parameters
     ----------
@@ -68,7 +72,16 @@ def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_ba
     min_corners : int
         Stations with fewer corners are left out.
     flags : int
-        ``calibrateCamera`` flags (e.g. ``cv2.CALIB_FIX_K3``).
+        ``calibrateCamera`` flags (e.g. :data:`NO_DISTORTION`).
+    board_poses_by_pnp : bool
+        Take the board poses from ``solvePnP`` with the calibrated camera (as a user with a calibrated
+        camera does) instead of ``calibrateCamera``'s own extrinsics.
+
+    Returns
+    -------
+    BoardCalibration
+        A hand-eye method that returns the identity (OpenCV's Tsai does when it finds too few informative
+        motions, and only logs it) gives None.
     """
     stations = [s for s in range(len(corners_px)) if np.all(np.isfinite(corners_px[s]), axis=1).sum() >= min_corners]
     if len(stations) < 3:
@@ -80,20 +93,24 @@ def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_ba
         board_points.append(object_points[seen].astype(np.float32).reshape(-1, 1, 3))
     rms, K, distortion, rvecs, tvecs = cv2.calibrateCamera(board_points, image_points, tuple(image_size), None,
                                                            None, flags=flags)
-    T_camera_board = np.array([_transform(cv2.Rodrigues(r)[0], t) for r, t in zip(rvecs, tvecs)])
+    if board_poses_by_pnp:
+        rvecs, tvecs = zip(*(cv2.solvePnP(board, image, K, distortion)[1:]
+                             for board, image in zip(board_points, image_points)))
+    T_camera_board = np.array([make_transform(cv2.Rodrigues(r)[0], np.ravel(t)) for r, t in zip(rvecs, tvecs)])
+    # OpenCV's names at this edge: gripper2base is T_base_flange, target2cam is T_camera_board.
     R_gripper2base = [T[:3, :3] for T in T_base_flange[stations]]
     t_gripper2base = [T[:3, 3].reshape(3, 1) for T in T_base_flange[stations]]
+    R_target2cam = [T[:3, :3] for T in T_camera_board]
+    t_target2cam = [T[:3, 3].reshape(3, 1) for T in T_camera_board]
     results = {}
-    for name, method in HAND_EYE_METHODS.items():
-        R, t = cv2.calibrateHandEye(R_gripper2base, t_gripper2base, [T[:3, :3] for T in T_camera_board],
-                                    [T[:3, 3].reshape(3, 1) for T in T_camera_board], method=method)
-        results[name] = _transform(R, t)
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        for name, method in HAND_EYE_METHODS.items():
+            R, t = cv2.calibrateHandEye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam, method=method)
+            failed = np.array_equal(R, np.eye(3)) and not np.any(t)
+            results[name] = None if failed else make_transform(R, np.ravel(t))
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     return BoardCalibration(K=K, distortion=distortion.ravel(), rms_px=float(rms), T_camera_board=T_camera_board,
                             T_flange_camera=results, stations=stations)
-
-
-def _transform(R, t) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = np.asarray(t).ravel()
-    return T

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from selfcal.errors import InputError
+from selfcal.lab.plotting import plot_series
 from selfcal.lab.tables import paper_figure_points, tables_markdown
 from selfcal.lab.series import EXPERIMENTS, SERIES, rows_of, run_level, write_csv
 
@@ -24,8 +26,6 @@ def run_experiments(name: str, *, trials: int, methods, seed: int, out: Path, pr
     the ``<!-- generated: start -->`` and ``<!-- generated: end -->`` markers of that Markdown file are
     replaced.
     """
-    from selfcal.lab.plotting import plot_series
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     series_run = list(EXPERIMENTS[name])
@@ -55,7 +55,7 @@ def run_experiments(name: str, *, trials: int, methods, seed: int, out: Path, pr
         figures = os.path.relpath(out.resolve(), document.parent.resolve())
         text = document.read_text()
         if not GENERATED.search(text):
-            raise ValueError(f"{document} has no <!-- generated: start --> ... <!-- generated: end --> markers")
+            raise InputError(f"{document} has no <!-- generated: start --> ... <!-- generated: end --> markers")
         tables = tables_markdown(rows, series_run, figures=Path(figures).as_posix())
         document.write_text(GENERATED.sub(lambda m: m.group(1) + tables + "\n" + m.group(2), text))
     return rows

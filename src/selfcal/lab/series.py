@@ -17,24 +17,22 @@ have no translation; ``refined`` runs per trial on the recorded poses.
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from selfcal.errors import SelfcalError
-from selfcal.solvers.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
-from selfcal.lab.montecarlo import QUANTITIES, errors_of, world_bound
-from selfcal.session import Session, Station
+from selfcal.errors import InputError
+from selfcal.lab.montecarlo import QUANTITIES, LevelResult, run_trials, world_bound
+from selfcal.lab.vs_opencv import run_vs_opencv_level
+from selfcal.motions import Tolerances
 from selfcal.sim.paper import paper_world
-from selfcal.sim.world import World
-from selfcal.solvers.refine import solve_refined
+from selfcal.sim.world import noisy_observations
 
 PARAMETERS = ("fu", "fv", "skew", "u0", "v0", "rotation_deg", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg",
               "translation", "translation_x", "translation_y", "translation_z")
 STATISTICS = ("mean_signed", "mean_abs", "rms", "median", "p95", "crlb")
-SELFCAL_METHODS = ("sun2017", "linear", "refined")
-OPENCV_METHODS = ("opencv-tsai", "opencv-park", "opencv-horaud", "opencv-andreff", "opencv-daniilidis")
 
 #: Paper, Table III: absolute errors of the intrinsics against the image noise (px).
 PAPER_TABLE_III = {
@@ -46,31 +44,84 @@ PAPER_TABLE_III = {
 }
 
 
+def _run_paper(result: LevelResult, worlds, points, poses, methods, refined_options, progress) -> LevelResult:
+    """selfcal's methods on a batch of the paper's scene: the linear ones batched with the planned roles."""
+    chosen = {m: (refined_options if m == "refined" else {}) for m in ("sun2017", "linear", "refined") if m in methods}
+    result.methods.update(run_trials(worlds, points, poses, methods=chosen, planned_roles=True, progress=progress))
+    return result
+
+
+def run_image_noise(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+    """Section IV-A: Gaussian noise of ``level`` px on the image points."""
+    world = paper_world()
+    points, poses = noisy_observations(world, trials, rng, image_noise_px=level)
+    result = LevelResult(bound=world_bound(world, image_noise_px=level))
+    return _run_paper(result, [world], points, poses, methods, {"skew": True, "pixel_noise_px": level}, progress)
+
+
+def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng, progress) -> LevelResult:
+    world = paper_world()
+    points, poses = noisy_observations(world, trials, rng, motion_noise_mm=position, rotation_noise_deg=rotation)
+    # Tolerances wide enough that noisy records keep their planned roles (as a user would set them).
+    options = {"skew": True, "pixel_noise_px": 0.01,
+               "tolerances": Tolerances(max(0.05, 10 * rotation), max(0.05, 10 * position))}
+    result = LevelResult(bound={q: 0.0 for q in QUANTITIES})
+    if position > 0 or rotation > 0:
+        robot = (max(position, 1e-4), max(rotation, 1e-4))
+        options["robot_noise"] = robot
+        result = LevelResult(bound=world_bound(world, image_noise_px=1e-3, robot_noise=(robot[0], np.radians(robot[1]))))
+    return _run_paper(result, [world], points, poses, methods, options, progress)
+
+
+def run_motion_noise(level: float, **kwargs) -> LevelResult:
+    """Section IV-B: Gaussian noise of ``level`` mm on the recorded robot positions."""
+    return _run_motion_noise(level, 0.0, **kwargs)
+
+
+def run_motion_noise_rotation(level: float, **kwargs) -> LevelResult:
+    """Section IV-B, the variant: noise of ``level`` deg on the recorded orientations."""
+    return _run_motion_noise(0.0, level, **kwargs)
+
+
+def run_depth_offset(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+    """Section IV-C: Gaussian noise of ``level`` mm on the depth of P1."""
+    offsets = rng.normal(0.0, level, trials)
+    worlds = [paper_world(depth_offset_mm=o) for o in offsets]
+    points = np.stack([w.project() for w in worlds])
+    poses = np.broadcast_to(worlds[0].T_base_flange, (trials, *worlds[0].T_base_flange.shape)).copy()
+    return _run_paper(LevelResult(), worlds, points, poses, methods, {"skew": True, "pixel_noise_px": 0.01}, progress)
+
+
+def run_vs_opencv(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+    """``vs-opencv``: ``level`` is the number of stations."""
+    return run_vs_opencv_level(int(level), trials=trials, methods=methods, rng=rng, progress=progress)
+
+
 @dataclass(frozen=True)
 class Series:
-    """One experiment's levels: what is varied, in which unit."""
+    """One experiment's levels: what is varied, in which unit, and the runner of one level."""
 
     name: str
     levels: tuple[float, ...]
     label: str
+    run: Callable[..., LevelResult]
 
 
 SERIES = {
-    "image-noise": Series("image-noise", (0.1, 0.5, *np.round(np.arange(1.0, 5.01, 0.5), 2)), "image noise (px)"),
-    "motion-noise": Series("motion-noise", (0.0, 0.02, 0.04, 0.06, 0.08, 0.1), "robot position noise (mm)"),
+    "image-noise": Series("image-noise", (0.1, 0.5, *np.round(np.arange(1.0, 5.01, 0.5), 2)), "image noise (px)",
+                          run_image_noise),
+    "motion-noise": Series("motion-noise", (0.0, 0.02, 0.04, 0.06, 0.08, 0.1), "robot position noise (mm)",
+                           run_motion_noise),
     "motion-noise-rotation": Series("motion-noise-rotation", (0.0, 0.005, 0.01, 0.02, 0.03, 0.05),
-                                    "robot orientation noise (deg)"),
+                                    "robot orientation noise (deg)", run_motion_noise_rotation),
     "depth-offset": Series("depth-offset", (0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0),
-                           "noise on the depth of P1 (mm)"),
-    "vs-opencv": Series("vs-opencv", (6, 10, 20, 30), "stations"),
+                           "noise on the depth of P1 (mm)", run_depth_offset),
+    "vs-opencv": Series("vs-opencv", (6, 10, 20, 30), "stations", run_vs_opencv),
 }
 #: What each ``selfcal experiment NAME`` runs.
 EXPERIMENTS = {"image-noise": ("image-noise",), "motion-noise": ("motion-noise", "motion-noise-rotation"),
                "depth-offset": ("depth-offset",), "vs-opencv": ("vs-opencv",)}
 EXPERIMENTS["all"] = tuple(s for names in EXPERIMENTS.values() for s in names)
-
-#: Noise of the vs-opencv experiment: image (px), robot position (mm) and orientation (deg).
-VS_OPENCV_NOISE = (0.2, 0.05, 0.01)
 
 
 def statistics(values: np.ndarray, bound: float | None) -> dict[str, float]:
@@ -82,90 +133,19 @@ def statistics(values: np.ndarray, bound: float | None) -> dict[str, float]:
             "p95": float(np.percentile(magnitude, 95)), "crlb": float("nan") if bound is None else float(bound)}
 
 
-@dataclass
-class LevelResult:
-    """Errors of every method at one level, and the bound."""
-
-    errors: dict[str, list[dict[str, float]]] = field(default_factory=dict)
-    failures: dict[str, int] = field(default_factory=dict)
-    bound: dict[str, float] | None = None
-
-
-def _sessions(world: World, points: np.ndarray, poses: np.ndarray) -> list[Session]:
-    return [Session(tuple(Station(n, poses[b, i], points[b, i]) for i, n in enumerate(world.names)), world.names[0],
-                    "mm", world.image_size) for b in range(len(points))]
-
-
-def _run_selfcal(result: LevelResult, worlds, points, poses, methods, refined_options, progress):
-    """Run selfcal's methods on a batch (one world, or one per trial)."""
-    world0 = worlds[0]
-    inputs = inputs_from_arrays(world0.kinds, points, poses)
-    for name, solver in (("sun2017", solve_sun2017_batch), ("linear", solve_linear_batch)):
-        if name not in methods:
-            continue
-        extra = {"image_size": world0.image_size} if name == "linear" else {}
-        with np.errstate(all="ignore"):
-            K, T = solver(*inputs, **extra)
-        good = np.all(np.isfinite(K), axis=(1, 2)) & np.all(np.isfinite(T), axis=(1, 2))
-        result.errors[name] = [errors_of(K[b], T[b], worlds[b % len(worlds)]) for b in np.flatnonzero(good)]
-        result.failures[name] = int((~good).sum())
-    if "refined" in methods:
-        result.errors["refined"], result.failures["refined"] = [], 0
-        for b, session in enumerate(_sessions(world0, points, poses)):
-            try:
-                calibration = solve_refined(session, **refined_options)
-            except SelfcalError:
-                result.failures["refined"] += 1
-                continue
-            finally:
-                progress()
-            result.errors["refined"].append(errors_of(calibration.K, calibration.T_flange_camera,
-                                                      worlds[b % len(worlds)]))
-
-
 def run_level(series: str, level: float, *, trials: int, methods, rng: np.random.Generator,
               progress=lambda: None) -> LevelResult:
     """Every method at one level of one series."""
-    result = LevelResult()
-    if series == "vs-opencv":
-        from selfcal.lab.vs_opencv import run_vs_opencv_level
-
-        return run_vs_opencv_level(int(level), trials=trials, methods=methods, rng=rng, progress=progress)
-    world = paper_world()
-    if series == "image-noise":
-        points, poses = noisy_batch(world, trials, rng, image_noise_px=level)
-        result.bound = world_bound(world, image_noise_px=level)
-        options = {"skew": "free", "pixel_noise_px": level}
-        _run_selfcal(result, [world], points, poses, methods, options, progress)
-    elif series in ("motion-noise", "motion-noise-rotation"):
-        position = level if series == "motion-noise" else 0.0
-        rotation = level if series == "motion-noise-rotation" else 0.0
-        points, poses = noisy_batch(world, trials, rng, motion_noise_mm=position, rotation_noise_deg=rotation)
-        # Tolerances wide enough that noisy records keep their planned roles (as a user would set them).
-        options = {"skew": "free", "pixel_noise_px": 0.01, "orientation_tol_deg": max(0.05, 10 * rotation),
-                   "position_tol_mm": max(0.05, 10 * position)}
-        if level > 0:
-            robot = (max(position, 1e-4), max(rotation, 1e-4))
-            options["robot_noise"] = robot
-            result.bound = world_bound(world, image_noise_px=1e-3, robot_noise=(robot[0], np.radians(robot[1])))
-        else:
-            result.bound = {q: 0.0 for q in QUANTITIES}
-        _run_selfcal(result, [world], points, poses, methods, options, progress)
-    elif series == "depth-offset":
-        offsets = rng.normal(0.0, level, trials)
-        worlds = [paper_world(depth_offset_mm=o) for o in offsets]
-        points = np.stack([w.project() for w in worlds])
-        poses = np.broadcast_to(world.T_base_flange, (trials, *world.T_base_flange.shape)).copy()
-        _run_selfcal(result, worlds, points, poses, methods, {"skew": "free", "pixel_noise_px": 0.01}, progress)
-    else:
-        raise ValueError(f"unknown series {series!r}")
-    return result
+    if series not in SERIES:
+        raise InputError(f"unknown series {series!r}; the series are {', '.join(SERIES)}")
+    return SERIES[series].run(level, trials=trials, methods=methods, rng=rng, progress=progress)
 
 
 def rows_of(series: str, level: float, result: LevelResult) -> list[dict]:
     """``results.csv`` rows of one level: one per (method, parameter)."""
     rows = []
-    for method, errors in result.errors.items():
+    for method, trial_results in result.methods.items():
+        errors = trial_results.errors
         for parameter in PARAMETERS:
             bound = None if result.bound is None else result.bound.get(parameter)
             if errors:
@@ -173,7 +153,7 @@ def rows_of(series: str, level: float, result: LevelResult) -> list[dict]:
             else:  # every trial failed: the row says so, with no statistics
                 stats = {**{s: float("nan") for s in STATISTICS}, "crlb": statistics(np.zeros(1), bound)["crlb"]}
             rows.append({"experiment": series, "level": level, "method": method, "parameter": parameter, **stats,
-                         "trials": len(errors), "failures": result.failures.get(method, 0)})
+                         "trials": len(errors), "failures": trial_results.failures})
     return rows
 
 
@@ -181,7 +161,7 @@ CSV_COLUMNS = ("experiment", "level", "method", "parameter", *STATISTICS)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
-    """Write ``results.csv`` with the columns the issue names (NaN bounds are empty)."""
+    """Write ``results.csv``: one row per (series, level, method, parameter), NaN bounds empty."""
     with Path(path).open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(CSV_COLUMNS)

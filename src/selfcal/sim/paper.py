@@ -49,16 +49,16 @@ def paper_world(*, depth_offset_mm: float = 0.0) -> World:
     """
     T_camera_flange = make_transform(_rotation(RM_ANGLES_DEG), PM_MM)
     T_flange_camera = invert_transform(T_camera_flange)
-    T0 = REFERENCE_T_BASE_FLANGE
+    T_base_flange_ref = REFERENCE_T_BASE_FLANGE
     points_camera = np.array(POINTS_CAMERA_MM)
     points_camera[0, 2] += depth_offset_mm
-    T_base_camera = T0 @ T_flange_camera
+    T_base_camera = T_base_flange_ref @ T_flange_camera
     points_base = points_camera @ T_base_camera[:3, :3].T + T_base_camera[:3, 3]
 
-    # A motion (R_j, b_j) is T_flangej_flange0, so the new flange pose is T0 @ inv(T_flangej_flange0).
-    poses = [T0]
-    poses += [T0 @ invert_transform(make_transform(np.eye(3), b)) for b in TRANSLATIONS_MM]
-    poses += [T0 @ invert_transform(make_transform(_rotation(r), np.zeros(3))) for r in ROTATIONS_DEG]
+    # A motion (R_j, b_j) is T_flangej_flangeref, so the new flange pose is T_base_flange_ref @ inv(that).
+    poses = [T_base_flange_ref]
+    poses += [T_base_flange_ref @ invert_transform(make_transform(np.eye(3), b)) for b in TRANSLATIONS_MM]
+    poses += [T_base_flange_ref @ invert_transform(make_transform(_rotation(r), np.zeros(3))) for r in ROTATIONS_DEG]
     return World(K=K_PAPER.copy(), T_flange_camera=T_flange_camera, points_base=points_base,
                  T_base_flange=np.array(poses), names=("ref", "t1", "t2", "t3", "r4", "r5"),
                  kinds=("reference", "translation", "translation", "translation", "rotation", "rotation"),

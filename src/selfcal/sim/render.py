@@ -17,11 +17,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from selfcal.camera import (distort_normalized, distortion_vector, normalized_to_pixels, pixels_to_normalized,
-                            undistort_pixels)
+from selfcal.camera import Distortion, distortion_vector, pixels_to_normalized, project, undistort_pixels
+from selfcal.errors import InputError
+from selfcal.geometry import invert_transform
+from selfcal.sim.scenes import FEATURES
 from selfcal.sim.world import World
 
-FEATURES = ("circles", "rings", "crosses")
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,7 @@ def _texture_canvas(size_mm, texels_per_mm, value):
 def feature_texture(feature: str, size_mm: float, *, texels_per_mm: float = 20.0, dark: bool = True) -> np.ndarray:
     """A square card texture with one feature at its centre: a filled circle, a ring or a cross (checker)."""
     if feature not in FEATURES:
-        raise ValueError(f"unknown feature {feature!r}; use one of {', '.join(FEATURES)}")
+        raise InputError(f"unknown feature {feature!r}; use one of {', '.join(FEATURES)}")
     ink, paper = (0.1, 0.9) if dark else (0.9, 0.1)
     texture = _texture_canvas((size_mm, size_mm), texels_per_mm, paper)
     n = texture.shape[0]
@@ -252,19 +253,15 @@ class Renderer:
         image = image * 255.0
         if noise > 0:
             if rng is None:
-                raise ValueError("noise needs an explicit numpy.random.Generator")
+                raise InputError("noise needs an explicit numpy.random.Generator")
             image = image + rng.normal(0, noise, image.shape)
         return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
-def project_world_points(world: World, points_base: np.ndarray | None = None) -> np.ndarray:
-    """True (distorted) pixel positions ``(S, N, 2)`` of points through the world's camera."""
-    if points_base is None:
-        return world.project()
-    T_camera_base = np.linalg.inv(world.T_base_flange @ world.T_flange_camera)
-    p = np.einsum("sij,nj->sni", T_camera_base[:, :3, :3], points_base) + T_camera_base[:, None, :3, 3]
-    xy = distort_normalized(p[..., :2] / p[..., 2:3], distortion_vector(world.distortion))
-    return normalized_to_pixels(world.K, xy)
+def project_world_points(world: World, points_base: np.ndarray) -> np.ndarray:
+    """True (distorted) pixel positions ``(S, N, 2)`` of base-frame points through the world's camera."""
+    T_camera_base = invert_transform(world.T_base_flange @ world.T_flange_camera)
+    return project(world.K, Distortion.from_dict(world.distortion), T_camera_base, points_base)
 
 
 def render_world(world: World, folder, *, feature: str = "rings", sticker_mm: float = 30.0, blur_px: float = 0.7,

@@ -7,9 +7,12 @@ from scipy.spatial.transform import Rotation
 
 from selfcal.geometry import make_transform
 from selfcal.sim.paper import K_PAPER, REFERENCE_T_BASE_FLANGE, paper_world
-from selfcal.sim.world import World
+from selfcal.errors import InputError
+from selfcal.sim.world import World, general_motion, points_in_view
 
 SCENES = ("paper", "rich")
+#: The stickers the renderer can draw at each point (:mod:`selfcal.sim.render`).
+FEATURES = ("circles", "rings", "crosses")
 
 
 def rich_world(*, seed: int = 2017) -> World:
@@ -23,30 +26,27 @@ def rich_world(*, seed: int = 2017) -> World:
     rng = np.random.default_rng(seed)
     base = paper_world()
     T_flange_camera = base.T_flange_camera
-    T0 = REFERENCE_T_BASE_FLANGE
-    T_base_camera = T0 @ T_flange_camera
+    T_base_flange_ref = REFERENCE_T_BASE_FLANGE
+    T_base_camera = T_base_flange_ref @ T_flange_camera
     width, height = base.image_size
 
     pixels = np.column_stack([rng.uniform(0.15, 0.85, 8) * width, rng.uniform(0.15, 0.85, 8) * height])
     depths = 500.0 * rng.uniform(0.8, 1.2, 8)
-    rays = np.linalg.solve(K_PAPER, np.column_stack([pixels, np.ones(8)]).T).T
-    points_camera = rays * depths[:, None]
-    points_base = points_camera @ T_base_camera[:3, :3].T + T_base_camera[:3, 3]
+    points_base = points_in_view(K_PAPER, T_base_camera, pixels, depths)
     centre = points_base.mean(axis=0)
 
-    poses, kinds = [T0], ["reference"]
+    poses, kinds = [T_base_flange_ref], ["reference"]
     directions = rng.normal(size=(6, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     for direction in directions:
-        poses.append(make_transform(T0[:3, :3], T0[:3, 3] + direction * rng.uniform(30.0, 60.0)))
+        poses.append(make_transform(T_base_flange_ref[:3, :3],
+                                    T_base_flange_ref[:3, 3] + direction * rng.uniform(30.0, 60.0)))
         kinds.append("translation")
     axes = rng.normal(size=(4, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     for axis in axes:
         turn = Rotation.from_rotvec(axis * np.radians(rng.uniform(10.0, 20.0))).as_matrix()
-        about_centre = make_transform(turn, centre - turn @ centre)
-        shift = make_transform(np.eye(3), rng.uniform(-20.0, 20.0, 3))
-        poses.append(shift @ about_centre @ T_base_camera @ np.linalg.inv(T_flange_camera))
+        poses.append(general_motion(T_base_camera, T_flange_camera, turn, centre, rng.uniform(-20.0, 20.0, 3)))
         kinds.append("general")
     names = ("ref", *[f"t{i}" for i in range(1, 7)], *[f"g{i}" for i in range(1, 5)])
     return World(K=K_PAPER.copy(), T_flange_camera=T_flange_camera, points_base=points_base,
@@ -60,4 +60,4 @@ def scene_world(name: str, *, depth_offset_mm: float = 0.0) -> World:
         return paper_world(depth_offset_mm=depth_offset_mm)
     if name == "rich":
         return rich_world()
-    raise ValueError(f"unknown scene {name!r}; the scenes are {', '.join(SCENES)}")
+    raise InputError(f"unknown scene {name!r}; the scenes are {', '.join(SCENES)}")

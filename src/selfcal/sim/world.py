@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.session import Session, Station
+from selfcal.errors import InputError
+from selfcal.geometry import invert_transform, make_transform
+from selfcal.session import Session
 from selfcal.units import mm_to_length
 
 
@@ -96,35 +98,65 @@ class World:
         length_unit : str
             ``"mm"`` or ``"m"`` for the written poses.
         """
-        if (image_noise_px or motion_noise_mm or rotation_noise_deg) and rng is None:
-            raise ValueError("noise needs an explicit numpy.random.Generator")
-        points = self.project()
-        poses = self.T_base_flange.copy()
-        if image_noise_px:
-            points = points + rng.normal(0.0, image_noise_px, points.shape)
-        if motion_noise_mm:
-            poses[:, :3, 3] += rng.normal(0.0, motion_noise_mm, (len(poses), 3))
-        if rotation_noise_deg:
-            perturb = Rotation.from_rotvec(rng.normal(0.0, rotation_noise_deg, (len(poses), 3)), degrees=True)
-            poses[:, :3, :3] = poses[:, :3, :3] @ perturb.as_matrix()
-        scale = mm_to_length(1.0, length_unit)
-        poses[:, :3, 3] *= scale
-        stations = tuple(Station(name=name, T_base_flange=pose, points_px=pts)
-                         for name, pose, pts in zip(self.names, poses, points))
-        return Session(stations=stations, reference=self.names[0], length_unit=length_unit,
-                       image_size=self.image_size)
+        points, poses = noisy_observations(self, 1, rng, image_noise_px=image_noise_px,
+                                           motion_noise_mm=motion_noise_mm, rotation_noise_deg=rotation_noise_deg)
+        return self.session_of(points[0], poses[0], length_unit=length_unit)
+
+    def session_of(self, points_px: np.ndarray, T_base_flange_mm: np.ndarray, *, length_unit: str = "mm",
+                   images: list[str] | None = None) -> Session:
+        """A session of this world's stations with the given observations ``(S, N, 2)`` and recorded poses
+        ``(S, 4, 4)`` in millimetres (written in ``length_unit``)."""
+        poses = np.array(T_base_flange_mm, dtype=float)
+        poses[:, :3, 3] *= mm_to_length(1.0, length_unit)
+        return Session.from_arrays(poses, points_px, length_unit=length_unit, image_size=self.image_size,
+                                   names=list(self.names), images=images)
+
+
+def noisy_observations(world: World, trials: int, rng: np.random.Generator | None, *, image_noise_px: float = 0.0,
+                       motion_noise_mm: float = 0.0, rotation_noise_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy observations of ``world`` for ``trials`` trials (see :meth:`World.to_session` for the noise).
+
+    Returns
+    -------
+    points : numpy.ndarray, shape (B, S, N, 2)
+    poses : numpy.ndarray, shape (B, S, 4, 4)
+        The recorded flange poses, millimetres.
+    """
+    if (image_noise_px or motion_noise_mm or rotation_noise_deg) and rng is None:
+        raise InputError("noise needs an explicit numpy.random.Generator")
+    S, N = len(world.names), len(world.points_base)
+    points = np.broadcast_to(world.project(), (trials, S, N, 2)).copy()
+    if image_noise_px:
+        points += rng.normal(0.0, image_noise_px, points.shape)
+    poses = np.broadcast_to(world.T_base_flange, (trials, S, 4, 4)).copy()
+    if motion_noise_mm:
+        poses[..., :3, 3] += rng.normal(0.0, motion_noise_mm, (trials, S, 3))
+    if rotation_noise_deg:
+        turn = Rotation.from_rotvec(rng.normal(0.0, rotation_noise_deg, (trials * S, 3)), degrees=True).as_matrix()
+        poses[..., :3, :3] = poses[..., :3, :3] @ turn.reshape(trials, S, 3, 3)
+    return points, poses
+
+
+def points_in_view(K: np.ndarray, T_base_camera: np.ndarray, pixels: np.ndarray, depths: np.ndarray) -> np.ndarray:
+    """Base-frame points ``(N, 3)`` seen at ``pixels (N, 2)`` at ``depths (N,)`` by a camera at
+    ``T_base_camera`` (no distortion)."""
+    rays = np.linalg.solve(K, np.column_stack([pixels, np.ones(len(pixels))]).T).T
+    points_camera = rays * np.asarray(depths)[:, None]
+    return points_camera @ T_base_camera[:3, :3].T + T_base_camera[:3, 3]
+
+
+def general_motion(T_base_camera: np.ndarray, T_flange_camera: np.ndarray, turn: np.ndarray, about: np.ndarray,
+                   shift: np.ndarray) -> np.ndarray:
+    """The flange pose ``T_base_flange`` that turns the camera at ``T_base_camera`` by ``turn (3, 3)`` (base
+    frame) about the point ``about (3,)``, then shifts it by ``shift (3,)``: a motion that keeps a scene
+    near ``about`` in view."""
+    about_point = make_transform(turn, about - turn @ about)
+    return make_transform(np.eye(3), shift) @ about_point @ T_base_camera @ invert_transform(T_flange_camera)
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """A uniformly random rotation matrix (3, 3)."""
     return Rotation.random(random_state=rng).as_matrix()
-
-
-def _transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = t
-    return T
 
 
 def _random_unit(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
@@ -163,8 +195,8 @@ def random_world(rng: np.random.Generator, *, n_points: int = 2, n_translations:
         K = np.array([[fu, rng.uniform(-2.0, 2.0) if skew else 0.0, width / 2 + rng.uniform(-60, 60)],
                       [0.0, fu * rng.uniform(0.8, 1.2), height / 2 + rng.uniform(-60, 60)],
                       [0.0, 0.0, 1.0]])
-        T_flange_camera = _transform(random_rotation(rng), _random_unit(rng) * rng.uniform(20.0, 150.0))
-        T_base_flange_0 = _transform(random_rotation(rng), rng.uniform(-1000.0, 1000.0, 3))
+        T_flange_camera = make_transform(random_rotation(rng), _random_unit(rng) * rng.uniform(20.0, 150.0))
+        T_base_flange_0 = make_transform(random_rotation(rng), rng.uniform(-1000.0, 1000.0, 3))
         T_base_camera_0 = T_base_flange_0 @ T_flange_camera
 
         depth = rng.uniform(300.0, 1500.0)
@@ -172,25 +204,22 @@ def random_world(rng: np.random.Generator, *, n_points: int = 2, n_translations:
                                                                       n_points - 1)]))
         pixels = np.column_stack([rng.uniform(0.1 * width, 0.9 * width, n_points),
                                   rng.uniform(0.1 * height, 0.9 * height, n_points)])
-        rays = np.linalg.solve(K, np.column_stack([pixels, np.ones(n_points)]).T).T
-        points_camera = rays * depths[:, None]
-        points_base = points_camera @ T_base_camera_0[:3, :3].T + T_base_camera_0[:3, 3]
+        points_base = points_in_view(K, T_base_camera_0, pixels, depths)
         centre = points_base.mean(axis=0)
 
         poses, kinds = [T_base_flange_0], ["reference"]
         for _ in range(n_translations):
             step = _random_unit(rng) * rng.uniform(0.05, 0.15) * depth
-            poses.append(_transform(T_base_flange_0[:3, :3], T_base_flange_0[:3, 3] + step))
+            poses.append(make_transform(T_base_flange_0[:3, :3], T_base_flange_0[:3, 3] + step))
             kinds.append("translation")
         for _ in range(n_rotations):
             turn = Rotation.from_rotvec(_random_unit(rng) * np.radians(rng.uniform(5.0, 20.0))).as_matrix()
-            poses.append(_transform(T_base_flange_0[:3, :3] @ turn, T_base_flange_0[:3, 3]))
+            poses.append(make_transform(T_base_flange_0[:3, :3] @ turn, T_base_flange_0[:3, 3]))
             kinds.append("rotation")
         for _ in range(n_general):
             turn = Rotation.from_rotvec(_random_unit(rng) * np.radians(rng.uniform(5.0, 25.0))).as_matrix()
-            about_scene = _transform(turn, centre - turn @ centre)
-            shift = _transform(np.eye(3), _random_unit(rng) * rng.uniform(0.0, 0.1) * depth)
-            poses.append(shift @ about_scene @ T_base_camera_0 @ np.linalg.inv(T_flange_camera))
+            shift = _random_unit(rng) * rng.uniform(0.0, 0.1) * depth
+            poses.append(general_motion(T_base_camera_0, T_flange_camera, turn, centre, shift))
             kinds.append("general")
 
         names = tuple(f"s{i}" for i in range(len(poses)))
@@ -199,5 +228,5 @@ def random_world(rng: np.random.Generator, *, n_points: int = 2, n_translations:
                       distortion=dict(distortion or {}))
         if np.all(world.points_camera()[..., 2] > 0.1 * depth):
             return world
-    raise RuntimeError("could not draw a world with every point in front of the camera")
+    raise InputError(f"could not draw a world with every point in front of the camera in {max_tries} tries")
 

@@ -1,56 +1,65 @@
 """Calibration methods: the paper's linear method and what goes beyond it.
 
-:func:`calibrate` runs a method, then what every result gets: reprojection residuals, plan diagnostics
+:func:`calibrate` classifies the motions once, runs a method, then adds what every result gets: reprojection residuals, plan diagnostics
 and a verdict.
 """
 
 from __future__ import annotations
 
-from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, classify_motions
+from dataclasses import replace
+
+from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session
-from selfcal.solvers.diagnostics import Thresholds, evaluate_residuals, judge, plan_warnings
 from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.refine import PIXEL_NOISE_PX, solve_refined
+from selfcal.solvers.options import Method, Options, options_for
+from selfcal.solvers.plan import plan_warnings
+from selfcal.solvers.refine import solve_refined
 from selfcal.solvers.sun2017 import solve_sun2017
+from selfcal.solvers.verdict import evaluate_residuals, judge
 
-#: Every method by name.
-METHODS = {"sun2017": solve_sun2017, "linear": solve_linear, "refined": solve_refined}
-DEFAULT_METHOD = "refined"
+#: Every method by name, each ``(session, plan, options) -> Calibration``.
+METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined}
+DEFAULT_METHOD = Method.REFINED
 
 
-def calibrate(session: Session, method: str = DEFAULT_METHOD, *, pixel_noise_px: float = PIXEL_NOISE_PX,
-              thresholds: Thresholds = Thresholds(), orientation_tol_deg: float = ORIENTATION_TOLERANCE_DEG,
-              position_tol_mm: float = POSITION_TOLERANCE_MM, **options) -> Calibration:
+def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: Options | None = None,
+              **values) -> Calibration:
     """Calibrate ``session`` with the named method, then judge the result.
 
     Parameters
     ----------
     session : Session
-    method : str
-        A key of :data:`METHODS`.
-    pixel_noise_px : float
-        Expected image noise: for the verdict, the plan diagnostics and (method ``refined``) the weights.
-    thresholds : Thresholds
-        When the verdict is ``poor`` or ``failed``.
-    orientation_tol_deg, position_tol_mm : float
-        Station classification tolerances.
-    **options
-        Method options (see :func:`selfcal.solvers.refine.solve_refined`).
+    method : Method or str
+        ``sun2017``, ``linear`` or ``refined``.
+    options : Options, optional
+        The method's options (:class:`~selfcal.solvers.options.RefineOptions` for ``refined``).
+    **values
+        Instead of ``options``: its fields by name, e.g. ``pixel_noise_px=0.2, distortion="k1k2"``.
 
     Returns
     -------
     Calibration
-        With residuals, plan warnings, ``verdict`` and ``verdict_reasons`` filled in.
+        Complete: with residuals, plan warnings, ``verdict`` and ``verdict_reasons``.
+
+    Raises
+    ------
+    InputError
+        An unknown method or option, or a bad option value.
+    DegenerateError
+        If the motions or points cannot determine the calibration.
     """
-    tolerances = {"orientation_tol_deg": orientation_tol_deg, "position_tol_mm": position_tol_mm}
-    if method == "refined":
-        options["pixel_noise_px"] = pixel_noise_px
-    calibration = METHODS[method](session, **tolerances, **options)
+    method = Method.parse(method)
+    if options is None:
+        options = options_for(method, **values)
+    elif values:
+        options = replace(options, **values)
+    plan = MotionPlan.of(session, options.tolerances)
+    calibration = METHODS[method](session, plan, options)
     if calibration.residuals is None:
-        calibration.residuals, calibration.points_base = evaluate_residuals(session, calibration)
-    motions = classify_motions(session, **tolerances)
-    calibration.warnings += plan_warnings(session, motions, calibration, pixel_noise_px)
-    calibration.verdict, calibration.verdict_reasons = judge(calibration, pixel_noise_px=pixel_noise_px,
-                                                             thresholds=thresholds)
-    return calibration
+        residuals, points_base = evaluate_residuals(session, calibration)
+        calibration = replace(calibration, residuals=residuals, points_base=points_base)
+    warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
+    verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
+    return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
+                   verdict_reasons=tuple(reasons))

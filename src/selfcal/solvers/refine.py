@@ -9,81 +9,64 @@ covariance is the inverse Gauss-Newton normal matrix at the optimum scaled by th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.optimize import least_squares
 
-from selfcal.camera import DISTORTION_MODELS, Intrinsics, distortion_vector
-from selfcal.errors import DegenerateError, InputError
-from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, classify_motions, names_by_kind
-from selfcal.result import Calibration, Residuals
+from selfcal.camera import Distortion, Intrinsics
+from selfcal.errors import DegenerateError
+from selfcal.motions import MotionPlan
+from selfcal.result import Calibration, CalibrationWarning, Downweighted, FitReport, Residuals, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.checks import points_outside_image
-from selfcal.solvers.linear import linear_solution
+from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.options import Loss, Method, Prior, RefineOptions
+from selfcal.solvers.plan import points_outside_image
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
 from selfcal.units import mm_to_length
 
-LOSSES = ("linear", "huber", "soft_l1", "cauchy")
 
-#: Default expected image noise (px) used to weigh residuals and to judge them.
-PIXEL_NOISE_PX = 0.5
-
-
-@dataclass(frozen=True)
-class Prior:
-    """A starting point for refinement: intrinsics and hand-eye transform (session length unit)."""
-
-    K: np.ndarray
-    T_flange_camera: np.ndarray
-
-
-def _robust_weight(loss: str, z: np.ndarray) -> np.ndarray:
+def _robust_weight(loss: Loss, z: np.ndarray) -> np.ndarray:
     """The weight ``rho'(z^2)`` that a robust loss gives a residual of scaled size ``z``."""
     s = z * z
-    if loss == "huber":
+    if loss == Loss.HUBER:
         return np.where(s <= 1, 1.0, 1 / np.sqrt(np.maximum(s, 1e-300)))
-    if loss == "soft_l1":
+    if loss == Loss.SOFT_L1:
         return 1 / np.sqrt(1 + s)
-    if loss == "cauchy":
+    if loss == Loss.CAUCHY:
         return 1 / (1 + s)
     return np.ones_like(z)
 
 
-def _initial_calibration(session: Session, prior: Prior | None, kinds: list[str], orientation_tol_deg,
-                         position_tol_mm):
+def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
     if prior is not None:
         return prior.K, prior.T_flange_camera, points_outside_image(session)
     try:
-        linear = linear_solution(session, orientation_tol_deg=orientation_tol_deg, position_tol_mm=position_tol_mm)
+        linear = solve_linear(session, plan)
     except DegenerateError as error:
-        if kinds.count("translation") < 3 or kinds.count("rotation") + kinds.count("general") < 2:
+        if len(plan.translations) < 3 or len(plan.rotating) < 2:
             raise DegenerateError(f"{error}; without enough pure translations and rotations, start the "
                                   "refinement from a prior (--prior-intrinsics and --prior-mount)") from None
         raise
-    return linear.calibration.K, linear.calibration.T_flange_camera, list(linear.calibration.warnings)
+    return linear.K, linear.T_flange_camera, list(linear.warnings)
 
 
 def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, spec: ModelSpec,
-           loss: str = "linear", loss_scale_px: float = 1.0, distortion0: dict | None = None):
-    """Refine a starting calibration on every observation of ``session``.
+           loss: Loss = Loss.LINEAR, loss_scale_px: float = 1.0):
+    """Refine a starting calibration (no distortion) on every observation of ``session``.
 
     Returns
     -------
     model : ReprojectionModel
         Its points are the session's points where ``used_points`` is set, in order.
-    fit : scipy.optimize.OptimizeResult
+    fit : scipy.optimize.OptimizeResult or selfcal.solvers.lm.LMResult
     used_points : numpy.ndarray of bool, shape (N,)
         Points that could be triangulated (seen at two or more stations).
     """
-    if loss not in LOSSES:
-        raise InputError(f"unknown loss {loss!r}; use one of {', '.join(LOSSES)}")
-    distortion0 = distortion0 or {}
+    loss = Loss.parse(loss)
     T_base_camera = session.T_base_flange @ T_flange_camera0
-    points0 = triangulate_points(K0, distortion_vector(distortion0), T_base_camera, session.points_px)
+    points0 = triangulate_points(K0, np.zeros(4), T_base_camera, session.points_px)
     used = np.all(np.isfinite(points0), axis=1)
     if not used.any():
         raise DegenerateError("no point is seen at two stations: nothing to refine on")
@@ -94,11 +77,11 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
         raise DegenerateError(f"{observations.station.size * 2} image coordinates for {model.n_calibration} "
                               f"calibration parameters and {3 * int(used.sum())} point coordinates: "
                               "more stations or points are needed")
-    x0 = model.pack(K0, distortion0, T_flange_camera0, points0[used])
-    if loss == "linear":
+    x0 = model.pack(K0, Distortion(), T_flange_camera0, points0[used])
+    if loss == Loss.LINEAR:
         fit = levenberg_marquardt(model.residuals, model.jacobian, x0)
     else:
-        fit = least_squares(model.residuals, x0, jac=model.jacobian, method="trf", loss=loss,
+        fit = least_squares(model.residuals, x0, jac=model.jacobian, method="trf", loss=str(loss),
                             f_scale=loss_scale_px / spec.pixel_noise_px, x_scale="jac", max_nfev=200,
                             xtol=1e-12, ftol=1e-12, gtol=1e-12)
     return model, fit, used
@@ -110,83 +93,68 @@ def _scatter_points(points: np.ndarray, used: np.ndarray) -> np.ndarray:
     return out
 
 
-def solve_refined(session: Session, *, skew: str = "zero", distortion: str = "none", loss: str = "linear",
-                  loss_scale_px: float = 1.0, pixel_noise_px: float = PIXEL_NOISE_PX,
-                  robot_noise: tuple[float, float] | None = None, prior: Prior | None = None,
-                  orientation_tol_deg: float = ORIENTATION_TOLERANCE_DEG,
-                  position_tol_mm: float = POSITION_TOLERANCE_MM) -> Calibration:
+def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, station: np.ndarray,
+                  point: np.ndarray, session: Session) -> tuple[Downweighted, ...]:
+    """The observations a robust loss weighs down (scaled residual above 1), largest first."""
+    if loss == Loss.LINEAR:
+        return ()
+    size = np.linalg.norm(residual_px, axis=1) / loss_scale_px
+    weight = _robust_weight(loss, size)
+    return tuple(Downweighted(session.names[station[e]], session.point_names[point[e]],
+                              float(size[e] * loss_scale_px), float(weight[e]))
+                 for e in np.argsort(-size) if size[e] > 1)
+
+
+def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions = RefineOptions()) -> Calibration:
     """Calibrate by maximum likelihood on the reprojection error, with standard errors.
 
     Parameters
     ----------
     session : Session
-    skew : {"zero", "free"}
-        Whether the skew is estimated or fixed at 0.
-    distortion : {"none", "k1", "k1k2", "k1k2p1p2"}
-        Lens distortion coefficients to estimate (OpenCV's model).
-    loss : {"linear", "huber", "soft_l1", "cauchy"}
-        Robust loss (scipy's); ``loss_scale_px`` is its scale in pixels.
-    pixel_noise_px : float
-        Expected image noise: weighs the residuals against the robot prior and sets the verdict's
-        expectations.
-    robot_noise : tuple of float, optional
-        ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
-        pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
-    prior : Prior, optional
-        Start from these intrinsics and hand-eye transform instead of the linear method.
-    orientation_tol_deg, position_tol_mm : float
-        Station classification tolerances.
+    plan : MotionPlan
+        The session's motions, classified.
+    options : RefineOptions
+        Skew, distortion model, loss, expected pixel noise, robot noise and prior.
     """
-    if skew not in ("zero", "free"):
-        raise InputError(f"skew must be 'zero' or 'free', got {skew!r}")
-    if distortion not in DISTORTION_MODELS:
-        raise InputError(f"unknown distortion model {distortion!r}; use one of {', '.join(DISTORTION_MODELS)}")
-    if not pixel_noise_px > 0:
-        raise InputError(f"the expected pixel noise must be positive, got {pixel_noise_px}")
+    if not isinstance(options, RefineOptions):
+        options = RefineOptions(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances,
+                                thresholds=options.thresholds)
     noise = None
-    if robot_noise is not None:
-        sigma_mm, sigma_deg = robot_noise
-        if not (sigma_mm > 0 and sigma_deg > 0):
-            raise InputError(f"robot noise must be two positive numbers (mm, deg), got {robot_noise}")
+    if options.robot_noise is not None:
+        sigma_mm, sigma_deg = options.robot_noise
         noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
-    motions = classify_motions(session, orientation_tol_deg=orientation_tol_deg, position_tol_mm=position_tol_mm)
-    K0, T0, warnings = _initial_calibration(session, prior, [m.kind for m in motions], orientation_tol_deg,
-                                            position_tol_mm)
-    if skew == "zero":
+    K0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
+    if not options.skew:
         K0 = K0.copy()
         K0[0, 1] = 0.0
-    spec = ModelSpec(skew=skew == "free", distortion=distortion, pixel_noise_px=pixel_noise_px, robot_noise=noise)
-    model, fit, used = refine(session, K0, T0, spec=spec, loss=loss, loss_scale_px=loss_scale_px)
+    spec = ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
+                     robot_noise=noise)
+    model, fit, used = refine(session, K0, T_flange_camera0, spec=spec, loss=options.loss,
+                              loss_scale_px=options.loss_scale_px)
     if not used.all():
-        warnings.append("point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
-                        + " are seen at fewer than two stations; refinement does not use them")
+        warnings.append(CalibrationWarning(
+            WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
+            + " are seen at fewer than two stations; refinement does not use them"))
 
     x = fit.x
     n_obs = 2 * model.obs.station.size
     dof = n_obs - (model.size - (6 * model.n_stations if noise else 0))
     variance_factor = 2.0 * fit.cost / dof
-    uncertainty = calibration_covariance(fit.jac, model, variance_factor)
     residual_px = model.pixel_residuals(x)
     point_index = np.flatnonzero(used)[model.obs.point]
-    residuals = Residuals.from_observations(residual_px, model.obs.station, point_index, session)
-    downweighted = []
-    if loss != "linear":
-        size = np.linalg.norm(residual_px, axis=1) / loss_scale_px
-        weight = _robust_weight(loss, size)
-        for e in np.argsort(-size):
-            if size[e] <= 1:
-                break
-            downweighted.append({"station": session.names[model.obs.station[e]],
-                                 "point": session.point_names[point_index[e]],
-                                 "residual_px": float(size[e] * loss_scale_px), "weight": float(weight[e])})
+    report = FitReport(converged=bool(fit.success), iterations=int(fit.nfev), dof=int(dof),
+                       noise_estimate_px=float(options.pixel_noise_px * np.sqrt(variance_factor)),
+                       pixel_noise_px=options.pixel_noise_px, loss=str(options.loss),
+                       loss_scale_px=options.loss_scale_px, skew="free" if options.skew else "zero",
+                       distortion=str(options.distortion),
+                       robot_noise=None if options.robot_noise is None else tuple(options.robot_noise))
     return Calibration(
-        method="refined", intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
-        length_unit=session.length_unit, reference=session.reference, stations=names_by_kind(motions),
-        warnings=warnings, distortion=model.distortion(x), uncertainty=uncertainty, residuals=residuals,
-        downweighted=downweighted, points_base=_scatter_points(model.points(x), used),
-        fit={"converged": bool(fit.success), "iterations": int(fit.nfev), "dof": int(dof),
-             "noise_estimate_px": float(pixel_noise_px * np.sqrt(variance_factor)),
-             "pixel_noise_px": pixel_noise_px, "loss": loss, "loss_scale_px": loss_scale_px,
-             "skew": skew, "distortion": distortion,
-             "robot_noise": None if robot_noise is None else list(robot_noise)},
+        method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
+        length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),
+        warnings=tuple(warnings), distortion=model.distortion(x),
+        uncertainty=calibration_covariance(fit.jac, model, variance_factor),
+        residuals=Residuals.from_observations(residual_px, model.obs.station, point_index, session),
+        downweighted=_downweighted(options.loss, options.loss_scale_px, residual_px, model.obs.station,
+                                   point_index, session),
+        points_base=_scatter_points(model.points(x), used), fit=report,
     )

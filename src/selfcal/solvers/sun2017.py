@@ -18,13 +18,13 @@ import numpy as np
 from selfcal.camera import Intrinsics
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
-from selfcal.motions import (ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Motion, classify_motions,
-                             names_by_kind)
-from selfcal.result import Calibration
+from selfcal.motions import Motion, MotionKind, MotionPlan
+from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.checks import check_rotation_axes, check_translations, session_warnings
-from selfcal.solvers.lstsq import solve_scaled_lstsq
-from selfcal.solvers.paper_equations import decompose_projection, solve_mount_translation, translation_system
+from selfcal.solvers.options import Method, Options
+from selfcal.solvers.plan import check_linear_plan, session_warnings
+from selfcal.solvers.paper_equations import (decompose_projection, seen_rows, solve_mount_translation, solve_system,
+                                             translation_system)
 
 
 def _require_every_point(session: Session, motions: list[Motion]) -> None:
@@ -39,8 +39,7 @@ def _require_every_point(session: Session, motions: list[Motion]) -> None:
                 "station it uses; remove the station or the point, or use a method that allows missing points")
 
 
-def solve_sun2017(session: Session, *, orientation_tol_deg: float = ORIENTATION_TOLERANCE_DEG,
-                  position_tol_mm: float = POSITION_TOLERANCE_MM) -> Calibration:
+def solve_sun2017(session: Session, plan: MotionPlan, options: Options = Options()) -> Calibration:
     """Calibrate intrinsics and hand-eye transform with the paper's linear method.
 
     Parameters
@@ -48,8 +47,10 @@ def solve_sun2017(session: Session, *, orientation_tol_deg: float = ORIENTATION_
     session : Session
         At least three non-coplanar pure translations and two rotating motions about different axes,
         relative to the reference station, with every point seen at every station.
-    orientation_tol_deg, position_tol_mm : float
-        Station classification tolerances (see :func:`selfcal.motions.classify_motions`).
+    plan : MotionPlan
+        The session's motions, classified.
+    options : Options
+        Not used: the paper's method has no options.
 
     Returns
     -------
@@ -62,33 +63,28 @@ def solve_sun2017(session: Session, *, orientation_tol_deg: float = ORIENTATION_
     InputError
         If a point is missing at a station.
     """
-    motions = classify_motions(session, orientation_tol_deg=orientation_tol_deg,
-                               position_tol_mm=position_tol_mm)
-    translations = [m for m in motions if m.kind == "translation"]
-    rotating = [m for m in motions if m.kind in ("rotation", "general")]
-    check_translations(translations)
-    check_rotation_axes(rotating)
-    reference = motions[session.reference_index]
+    check_linear_plan(plan)
+    translations, rotating = plan.translations, plan.rotating
+    reference = plan.motions[plan.reference_index]
     _require_every_point(session, [reference, *translations, *rotating])
 
     points = session.points_px
     points_ref = points[session.reference_index]
-    A, rhs = translation_system(np.array([m.b for m in translations]), points_ref,
-                                points[[m.index for m in translations]])
-    M_prime, _ = solve_scaled_lstsq(A, rhs, what="M' from the translations (eq. 12-13)")
+    A, rhs = translation_system(np.array([m.b for m in translations])[None], points_ref[None],
+                                points[[m.index for m in translations]][None])
+    M_prime = solve_system(*seen_rows(A[0], rhs[0], 9), what="M' from the translations (eq. 12-13)")
     z01, K, R_camera_flange = decompose_projection(M_prime.reshape(3, 3))
 
-    pm_motions = [(m.R, np.zeros(3) if m.kind == "rotation" else m.b) for m in rotating]
-    pm, depths = solve_mount_translation(K, R_camera_flange, pm_motions, points_ref,
-                                         points[[m.index for m in rotating]],
-                                         np.full(session.n_points, z01))
+    pm, depths = solve_mount_translation(K, R_camera_flange, [(m.R, m.b_for_mount) for m in rotating], points_ref,
+                                         points[[m.index for m in rotating]], np.full(session.n_points, z01))
 
-    warnings = session_warnings(session, motions)
-    behind = sorted({rotating[j].name for (j, _), z in depths.items() if z <= 0})
+    warnings = session_warnings(session, plan)
+    behind = sorted({rotating[j].name for j in np.flatnonzero(np.any(depths <= 0, axis=1))})
     if behind:
-        warnings.append(f"the solution puts points behind the camera at station(s) {', '.join(behind)}: "
-                        "the data do not fit the model; check point order and poses")
+        warnings.append(CalibrationWarning(
+            WarningKind.BEHIND_CAMERA, f"the solution puts points behind the camera at station(s) "
+            f"{', '.join(behind)}: the data do not fit the model; check point order and poses"))
     T_flange_camera = invert_transform(make_transform(R_camera_flange, pm))
-    return Calibration(method="sun2017", intrinsics=Intrinsics.from_K(K), T_flange_camera=T_flange_camera,
+    return Calibration(method=Method.SUN2017, intrinsics=Intrinsics.from_K(K), T_flange_camera=T_flange_camera,
                        length_unit=session.length_unit, reference=session.reference,
-                       stations=names_by_kind(motions), warnings=warnings)
+                       motion_groups=plan.groups(), warnings=tuple(warnings))

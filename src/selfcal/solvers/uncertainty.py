@@ -1,6 +1,7 @@
 """Covariances of calibration parameters: from a fit's Jacobian, and the Cramér-Rao bound of a geometry.
 
-Reported parameters are the calibration parameters of :class:`~selfcal.solvers.model.ModelSpec` with
+The covariance type, :class:`~selfcal.result.Uncertainty`, is a result record. Reported parameters are the
+calibration parameters of :class:`~selfcal.solvers.model.ModelSpec` with
 the hand-eye rotation in degrees (``rotation_x_deg`` ... about the axes of the camera frame:
 ``R_flange_camera_true = R_flange_camera_est @ exp(omega)``) and the hand-eye translation
 (``translation_x`` ...: the camera's position in the flange frame, in the session's length unit).
@@ -10,51 +11,14 @@ reported.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from selfcal.camera import Distortion, DistortionModel
+from selfcal.result import Uncertainty
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 
 #: Reciprocal condition number of the column-scaled normal matrix below which a covariance is undetermined.
 SINGULAR_RCOND = 1e-14
-
-
-@dataclass(frozen=True)
-class Uncertainty:
-    """A covariance of the calibration parameters in reporting units.
-
-    Attributes
-    ----------
-    names : tuple of str
-        Parameter names; rotations carry ``_deg``.
-    covariance : numpy.ndarray, shape (n, n)
-    condition : float
-        Condition number of the column-scaled normal matrix the covariance came from.
-    """
-
-    names: tuple[str, ...]
-    covariance: np.ndarray
-    condition: float
-
-    @property
-    def std(self) -> dict[str, float]:
-        """Standard deviation of each parameter."""
-        return dict(zip(self.names, np.sqrt(np.clip(np.diag(self.covariance), 0, None)).tolist()))
-
-    def _block_norm(self, prefix: str) -> float:
-        index = [i for i, n in enumerate(self.names) if n.startswith(prefix)]
-        return float(np.sqrt(np.trace(self.covariance[np.ix_(index, index)])))
-
-    @property
-    def rotation_std_deg(self) -> float:
-        """RMS of the hand-eye rotation angle error: sqrt of the trace of the rotation block, degrees."""
-        return self._block_norm("rotation_")
-
-    @property
-    def translation_std(self) -> float:
-        """RMS of the hand-eye translation error vector's length: sqrt of the trace of its block."""
-        return self._block_norm("translation_")
 
 
 def reporting_names(spec: ModelSpec) -> tuple[str, ...]:
@@ -97,7 +61,8 @@ def calibration_covariance(J: np.ndarray, model: ReprojectionModel, variance_fac
 
 def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np.ndarray,
                      T_base_flange: np.ndarray, *, pixel_noise_px: float, visible: np.ndarray | None = None,
-                     skew: bool = True, distortion_model: str = "none", distortion: dict | None = None,
+                     skew: bool = True, distortion_model: DistortionModel | str = DistortionModel.NONE,
+                     distortion: Distortion | dict | None = None,
                      robot_noise: tuple[float, float] | None = None) -> Uncertainty:
     """The Cramér-Rao lower bound on the calibration parameters for one session geometry.
 
@@ -117,8 +82,9 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
         Which points are observed where (default: all).
     skew : bool
         Whether the skew is a free parameter.
-    distortion_model : str
-        Which distortion coefficients are free; ``distortion`` gives their true values.
+    distortion_model : DistortionModel or str
+        Which distortion coefficients are free; ``distortion`` gives their true values (a
+        :class:`~selfcal.camera.Distortion` or named coefficients).
     robot_noise : tuple of float, optional
         ``(position sigma, rotation sigma in radians)`` of each recorded flange pose.
 
@@ -135,5 +101,7 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
     spec = ModelSpec(skew=skew, distortion=distortion_model, pixel_noise_px=pixel_noise_px,
                      robot_noise=robot_noise)
     model = ReprojectionModel(spec, observations, T_flange_camera[:3, :3])
-    x = model.pack(K, distortion or {}, T_flange_camera, points_base)
+    if not isinstance(distortion, Distortion):
+        distortion = Distortion.from_dict(distortion, DistortionModel.K1K2P1P2)
+    x = model.pack(K, distortion, T_flange_camera, points_base)
     return calibration_covariance(model.jacobian(x), model)

@@ -1,1 +1,1 @@
-"""Feature detection in images with OpenCV (kept out of the core maths)."""
+"""Vision: images to sessions with OpenCV. Detectors, correspondence, tracking, overlays and extract."""

@@ -26,8 +26,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from selfcal.camera import distort_normalized, distortion_vector, normalized_to_pixels
+from selfcal.camera import project
 from selfcal.errors import InputError, SelfcalError
+from selfcal.geometry import invert_transform
+from selfcal.motions import MotionKind, classify_poses
 from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards, parse_board
 from selfcal.vision.correspondence import (SiftMatcher, apply_homography, assign, homography_affine,
                                              match_rotation, match_translation, rotation_homography,
@@ -35,7 +37,9 @@ from selfcal.vision.correspondence import (SiftMatcher, apply_homography, assign
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.template import extract_patch, match_template
 from selfcal.result import Calibration
-from selfcal.session import Session, Station
+from selfcal.session import Session
+from selfcal.solvers import calibrate
+from selfcal.solvers.options import Loss, Method, RefineOptions
 
 POINT_DETECTORS = ("circles", "crosses", "template")
 #: Half-size of the template patch in pixels.
@@ -135,23 +139,19 @@ def _make_detector(spec: str):
 
 def predict_pixels(calibration: Calibration, points_base: np.ndarray, T_base_flange: np.ndarray) -> np.ndarray:
     """Pixels ``(S, N, 2)`` of base-frame points through a calibration at every pose (NaN behind the camera)."""
-    T_camera_base = np.linalg.inv(T_base_flange @ calibration.T_flange_camera)
-    p = np.einsum("sij,nj->sni", T_camera_base[:, :3, :3], points_base) + T_camera_base[:, None, :3, 3]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        xy = p[..., :2] / p[..., 2:3]
-    pixels = normalized_to_pixels(calibration.K, distort_normalized(xy, distortion_vector(calibration.distortion)))
-    pixels[~(p[..., 2] > 0)] = np.nan
-    return pixels
+    T_camera_base = invert_transform(T_base_flange @ calibration.T_flange_camera)
+    return project(calibration.K, calibration.distortion, T_camera_base, points_base)
 
 
-def _calibration_affine(calibration: Calibration, point: np.ndarray, T_ref: np.ndarray, T_station: np.ndarray):
+def _calibration_affine(calibration: Calibration, point: np.ndarray, T_base_flange_ref: np.ndarray,
+                        T_base_flange_station: np.ndarray):
     """Local affine map of a patch, treating it as facing the reference camera at the point's depth."""
-    T_base_camera = T_ref @ calibration.T_flange_camera
-    depth = (np.linalg.inv(T_base_camera) @ np.append(point, 1.0))[2]
+    T_base_camera = T_base_flange_ref @ calibration.T_flange_camera
+    depth = (invert_transform(T_base_camera) @ np.append(point, 1.0))[2]
     step = depth / calibration.intrinsics.fu
     offsets = np.array([point, point + step * T_base_camera[:3, 0], point + step * T_base_camera[:3, 1]])
-    ref = predict_pixels(calibration, offsets, T_ref[None])[0]
-    there = predict_pixels(calibration, offsets, T_station[None])[0]
+    ref = predict_pixels(calibration, offsets, T_base_flange_ref[None])[0]
+    there = predict_pixels(calibration, offsets, T_base_flange_station[None])[0]
     A_ref = np.column_stack([ref[1] - ref[0], ref[2] - ref[0]])
     A_there = np.column_stack([there[1] - there[0], there[2] - there[0]])
     if not (np.all(np.isfinite(A_ref)) and np.all(np.isfinite(A_there))):
@@ -223,18 +223,15 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     return Extraction(session, notes, candidates, predicted, status, list(images), names)
 
 
-def _motion_kinds(poses: np.ndarray, reference: int, length_unit: str) -> list[str]:
+def _motion_kinds(poses: np.ndarray, reference: int, length_unit: str) -> list[MotionKind]:
     """The motion kind of every station relative to the reference, from the poses alone."""
-    from selfcal.motions import classify_motions
-
-    stations = tuple(Station(str(i), T, np.zeros((1, 2))) for i, T in enumerate(poses))
-    return [m.kind for m in classify_motions(Session(stations, str(reference), length_unit, (1, 1)))]
+    return [m.kind for m in classify_poses(poses, reference, length_unit)]
 
 
 def _default_reference(poses: np.ndarray, length_unit: str) -> int:
     """The image whose orientation the most other images share (pure translations from it); the first of
     equals."""
-    counts = [_motion_kinds(poses, i, length_unit).count("translation") for i in range(len(poses))]
+    counts = [_motion_kinds(poses, i, length_unit).count(MotionKind.TRANSLATION) for i in range(len(poses))]
     return int(np.argmax(counts))
 
 
@@ -251,21 +248,18 @@ def _reference_index(reference: str, names: list[str], images: list[Path]) -> in
 
 
 def _build_session(observed, poses, names, images, ref, length_unit, size, point_names, session_dir) -> Session:
-    stations = []
+    """The session of what is observed, the reference station first, image paths relative to ``session_dir``."""
     order = [ref, *[s for s in range(len(images)) if s != ref]]
-    for s in order:
-        relative = os.path.relpath(Path(images[s]).resolve(), Path(session_dir).resolve())
-        stations.append(Station(names[s], poses[s], observed[s].copy(), Path(relative).as_posix()))
-    return Session(tuple(stations), names[ref], length_unit, size, point_names=tuple(point_names))
+    relative = [Path(os.path.relpath(Path(images[s]).resolve(), Path(session_dir).resolve())).as_posix() for s in order]
+    return Session.from_arrays(poses[order], observed[order], length_unit=length_unit, image_size=size,
+                               names=[names[s] for s in order], point_names=tuple(point_names), images=relative)
 
 
 def _rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float, prior):
     """A rough calibration (``refined``, Huber loss) of what is matched so far, and every point's predicted
     pixels at every pose (NaN for points it could not place)."""
-    from selfcal.solvers import calibrate
-
-    rough = calibrate(session, "refined", loss="huber", loss_scale_px=max(1.0, 3 * pixel_noise_px),
-                      pixel_noise_px=pixel_noise_px, prior=prior)
+    rough = calibrate(session, Method.REFINED, RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px),
+                                                             pixel_noise_px=pixel_noise_px, prior=prior))
     predicted = predict_pixels(rough, np.nan_to_num(rough.points_base), poses)
     predicted[:, ~np.all(np.isfinite(rough.points_base), axis=1)] = np.nan
     return rough, predicted

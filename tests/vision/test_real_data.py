@@ -24,7 +24,7 @@ from selfcal.geometry import pose_to_transform, rotation_difference_deg
 from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
 from selfcal.session import Session, Station
 from selfcal.solvers import calibrate
-from selfcal.solvers.refine import Prior
+from selfcal.solvers.options import Prior
 
 from conftest import DATA_DIR
 
@@ -109,8 +109,8 @@ def test_kuka3_protocol_six_images(kuka3, tmp_path):
     folder, poses, _, reference = kuka3
     park = reference.T_flange_camera["park"]
     session = extract_stations(folder, "{:02d}.png", poses, KUKA_PROTOCOL, KUKA_CHARUCO, KUKA_POINTS, tmp_path)
-    motions = calibrate(session, "sun2017").stations
-    assert motions["translations"] == ["24", "25", "05"] and motions["rotations"] == ["12", "13"]
+    motions = calibrate(session, "sun2017").motion_groups
+    assert motions["translations"] == ("24", "25", "05") and motions["rotations"] == ("12", "13")
     paper = hand_eye_error(calibrate(session, "sun2017"), park)
     refined = hand_eye_error(calibrate(session, "refined", pixel_noise_px=0.2), park)
     assert refined[0] < paper[0] and refined[1] < paper[1]
@@ -128,7 +128,7 @@ def test_kuka3_all_images_with_distortion(kuka3, tmp_path, points, robot_noise):
     assert rotation < 0.2 and translation < 8.0
     assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
     assert calibration.verdict == "good"
-    assert abs(calibration.distortion["k1"] - reference.distortion[0]) < 0.03
+    assert abs(calibration.distortion.k1 - reference.distortion[0]) < 0.03
 
 
 def test_kuka3_undistorted_points_without_robot_noise_are_flagged(kuka3):
@@ -196,7 +196,7 @@ def test_visp_general_motions_from_a_rough_prior(tmp_path):
     # The poses are inconsistent at ~0.5 deg: without a robot-noise model the verdict is failed.
     assert calibrate(session, "refined", prior=prior, pixel_noise_px=0.2).verdict == "failed"
     calibration = calibrate(session, "refined", prior=prior, pixel_noise_px=0.2, robot_noise=(0.5, 0.05))
-    assert calibration.stations["general"] == [s.name for s in session.stations[1:]]
+    assert calibration.motion_groups["general"] == tuple(s.name for s in session.stations[1:])
     assert abs(calibration.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01
     assert np.allclose([calibration.intrinsics.u0, calibration.intrinsics.v0], VISP_K[:2, 2], atol=5.0)
     assert rotation_difference_deg(calibration.T_flange_camera[:3, :3], published[:3, :3]) < 0.5

@@ -10,23 +10,22 @@ from selfcal.errors import DegenerateError
 from selfcal.session import Session, Station
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.refine import Prior, solve_refined
+from selfcal.solvers.options import Prior
 
-from test_linear import draw_world_and_session
-from test_sun2017 import assert_exact, relative_errors
+from helpers import assert_exact, draw_world_and_session, relative_errors, solve
 
 
 @pytest.mark.parametrize("seed", range(30))
 def test_exact_on_random_worlds(seed):
     world, session = draw_world_and_session(np.random.default_rng(3000 + seed), hide_points=seed % 2 == 1)
-    calibration = solve_refined(session, skew="free")
+    calibration = solve("refined", session, skew=True)
     assert_exact(calibration, world)
-    assert calibration.fit["converged"]
+    assert calibration.fit.converged
 
 
 def test_zero_skew_is_the_default_and_exact_for_a_zero_skew_camera():
     world = random_world(np.random.default_rng(5), n_points=5, n_general=2, skew=False, depth_spread=0.2)
-    calibration = solve_refined(world.to_session())
+    calibration = solve("refined", world.to_session())
     assert calibration.intrinsics.skew == 0.0
     assert "skew" not in calibration.uncertainty.std
     assert_exact(calibration, world)
@@ -40,15 +39,15 @@ def test_zero_skew_is_the_default_and_exact_for_a_zero_skew_camera():
 def test_distortion_is_recovered(model, distortion):
     world = random_world(np.random.default_rng(9), n_points=12, n_translations=5, n_general=5,
                          depth_spread=0.2, skew=False, distortion=distortion)
-    calibration = solve_refined(world.to_session(), distortion=model)
+    calibration = solve("refined", world.to_session(), distortion=model)
     assert_exact(calibration, world)
     for name, value in distortion.items():
-        assert abs(calibration.distortion[name] - value) < 1e-8
+        assert abs(getattr(calibration.distortion, name) - value) < 1e-8
 
 
 def test_robot_noise_model_is_exact_without_noise():
     world = random_world(np.random.default_rng(6), n_points=6, n_general=3, skew=False)
-    calibration = solve_refined(world.to_session(), robot_noise=(0.05, 0.01))
+    calibration = solve("refined", world.to_session(), robot_noise=(0.05, 0.01))
     assert_exact(calibration, world)
 
 
@@ -61,12 +60,12 @@ def test_robust_loss_resists_an_outlier_and_lists_it():
     points[3] += [25.0, -18.0]  # a mismatched feature
     stations[7] = Station(stations[7].name, stations[7].T_base_flange, points)
     corrupted = Session(tuple(stations), session.reference, "mm", session.image_size)
-    plain = solve_refined(corrupted, pixel_noise_px=0.3)
-    robust = solve_refined(corrupted, pixel_noise_px=0.3, loss="huber", loss_scale_px=1.0)
-    clean = solve_refined(session, pixel_noise_px=0.3)
-    assert robust.downweighted[0]["station"] == stations[7].name and robust.downweighted[0]["point"] == "3"
-    assert robust.downweighted[0]["weight"] < 0.1
-    assert plain.downweighted == []
+    plain = solve("refined", corrupted, pixel_noise_px=0.3)
+    robust = solve("refined", corrupted, pixel_noise_px=0.3, loss="huber", loss_scale_px=1.0)
+    clean = solve("refined", session, pixel_noise_px=0.3)
+    assert robust.downweighted[0].station == stations[7].name and robust.downweighted[0].point == "3"
+    assert robust.downweighted[0].weight < 0.1
+    assert plain.downweighted == ()
     err = lambda c: abs(c.intrinsics.fu - world.K[0, 0])  # noqa: E731
     assert err(robust) < 0.5 * err(plain)
     assert abs(robust.intrinsics.fu - clean.intrinsics.fu) < 3 * clean.uncertainty.std["fu"]
@@ -81,7 +80,7 @@ def test_prior_start_without_translations():
     world = general_only_world()
     session = world.to_session()
     with pytest.raises(DegenerateError, match="prior"):
-        solve_refined(session)
+        solve("refined", session)
     K = world.K.copy()
     K[0, 0] *= 1.04
     K[1, 1] *= 0.97
@@ -89,14 +88,14 @@ def test_prior_start_without_translations():
     T = world.T_flange_camera.copy()
     T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec([2.0, -3.0, 1.5], degrees=True).as_matrix()
     T[:3, 3] += [8.0, -5.0, 6.0]
-    calibration = solve_refined(session, prior=Prior(K=K, T_flange_camera=T))
+    calibration = solve("refined", session, prior=Prior(K=K, T_flange_camera=T))
     assert_exact(calibration, world)
-    assert calibration.stations["general"] == list(world.names[1:])
+    assert calibration.motion_groups["general"] == tuple(world.names[1:])
 
 
 def test_standard_errors_are_consistent_with_the_covariance():
     world = random_world(np.random.default_rng(12), n_points=6, n_general=3, skew=False)
-    calibration = solve_refined(world.to_session(rng=np.random.default_rng(1), image_noise_px=0.5))
+    calibration = solve("refined", world.to_session(rng=np.random.default_rng(1), image_noise_px=0.5))
     u = calibration.uncertainty
     assert np.allclose(u.covariance, u.covariance.T)
     assert np.all(np.linalg.eigvalsh(u.covariance) > 0)
@@ -104,7 +103,7 @@ def test_standard_errors_are_consistent_with_the_covariance():
     assert u.names == ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg",
                        "translation_x", "translation_y", "translation_z")
     # The residual-based noise estimate is near the injected 0.5 px.
-    assert 0.35 < calibration.fit["noise_estimate_px"] < 0.65
+    assert 0.35 < calibration.fit.noise_estimate_px < 0.65
 
 
 def test_verdict_good_poor_and_failed():
@@ -128,7 +127,7 @@ def test_paper_scene_at_one_pixel_is_flagged_not_trusted():
     from selfcal.sim.paper import paper_world
     world = paper_world()
     calibration = calibrate(world.to_session(rng=np.random.default_rng(0), image_noise_px=1.0), pixel_noise_px=1.0,
-                            skew="free")
+                            skew=True)
     assert calibration.verdict in ("poor", "failed")
     assert any("standard error" in reason for reason in calibration.verdict_reasons)
 

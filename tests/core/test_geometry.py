@@ -7,12 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from selfcal.errors import InputError
+from helpers import ALL_CONVENTIONS
 from selfcal.geometry import (VENDOR_ALIASES, invert_transform, parse_pose_convention, pose_to_transform,
                               rotation_angle_deg, transform_to_pose)
-
-ALL_CONVENTIONS = ["matrix", "xyz_quat_wxyz", "xyz_quat_xyzw", "xyz_rotvec", "xyz_euler_xyz",
-                   "xyz_euler_ZYX", "xyz_euler_zxz", "xyz_euler_YXY", *VENDOR_ALIASES]
-
 
 def Rx(a):
     c, s = np.cos(a), np.sin(a)

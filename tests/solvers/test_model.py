@@ -7,20 +7,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from helpers import central_differences, fisher_by_finite_differences
+from selfcal.camera import Distortion
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World, random_world
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel, exp_so3, left_jacobian
+from selfcal.geometry import exp_so3, left_jacobian
+from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.uncertainty import cramer_rao_bound
-
-
-def central_differences(f, x, step=1e-6):
-    J = np.zeros((f(x).size, x.size))
-    for i in range(x.size):
-        h = step * max(1.0, abs(x[i]))
-        e = np.zeros_like(x)
-        e[i] = h
-        J[:, i] = (f(x + e) - f(x - e)) / (2 * h)
-    return J
 
 
 @pytest.mark.parametrize("spec", [
@@ -35,7 +28,8 @@ def test_analytic_jacobian_matches_finite_differences(spec):
     observations = Observations.from_points(session.points_px, session.T_base_flange)
     R0 = world.T_flange_camera[:3, :3] @ exp_so3(np.array([0.03, -0.02, 0.05]))
     model = ReprojectionModel(spec, observations, R0)
-    x = model.pack(world.K, {"k1": -0.12, "k2": 0.03, "p1": 1e-3, "p2": -2e-3}, world.T_flange_camera,
+    x = model.pack(world.K, Distortion.from_dict({"k1": -0.12, "k2": 0.03, "p1": 1e-3, "p2": -2e-3}),
+                   world.T_flange_camera,
                    world.points_base + rng.normal(0, 1, world.points_base.shape),
                    rng.normal(0, 0.003, (len(session.stations), 6)))
     analytic = model.jacobian(x)
@@ -49,35 +43,6 @@ def test_left_jacobian():
     d = np.array([1e-7, -2e-7, 1.5e-7])
     expected = Rotation.from_rotvec(phi + d) * Rotation.from_rotvec(phi).inv()
     assert np.allclose(expected.as_rotvec(), left_jacobian(phi) @ d, rtol=1e-5, atol=1e-13)
-
-
-def fisher_by_finite_differences(world: World, sigma: float, skew: bool):
-    """Fisher information of the calibration from the simulator's World.project, by central differences.
-
-    Parameters in the order of ModelSpec: intrinsics, rotation about camera axes (right perturbation of
-    R_flange_camera), flange-frame translation, then every point in the base frame.
-    """
-    names = ["fu", "fv", "skew", "u0", "v0"] if skew else ["fu", "fv", "u0", "v0"]
-    entry = {"fu": (0, 0), "fv": (1, 1), "skew": (0, 1), "u0": (0, 2), "v0": (1, 2)}
-    n_points = len(world.points_base)
-
-    def image(theta):
-        K = world.K.copy()
-        for i, name in enumerate(names):
-            K[entry[name]] = theta[i]
-        n = len(names)
-        T = world.T_flange_camera.copy()
-        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(theta[n:n + 3]).as_matrix()
-        T[:3, 3] = theta[n + 3:n + 6]
-        points = theta[n + 6:].reshape(n_points, 3)
-        moved = World(K=K, T_flange_camera=T, points_base=points, T_base_flange=world.T_base_flange,
-                      names=world.names, kinds=world.kinds, image_size=world.image_size)
-        return moved.project().ravel() / sigma
-
-    theta0 = np.concatenate([[world.K[entry[n]] for n in names], np.zeros(3), world.T_flange_camera[:3, 3],
-                             world.points_base.ravel()])
-    J = central_differences(image, theta0, step=1e-6)
-    return np.linalg.inv(J.T @ J)[: len(names) + 6, : len(names) + 6]
 
 
 @pytest.mark.parametrize("scene", ["paper", "random"])

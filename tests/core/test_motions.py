@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.motions import classify_motions
+from selfcal.motions import Tolerances, classify_motions
 from selfcal.session import Session, Station
 
 
@@ -36,8 +36,8 @@ def test_kinds_and_tolerances():
     motions = classify_motions(session_of([base, moved, rot_small, turned, general, base.copy()]))
     assert [m.kind for m in motions] == ["reference", "translation", "translation", "rotation", "general",
                                          "repeat"]
-    strict = classify_motions(session_of([base, moved, rot_small, turned]), orientation_tol_deg=0.01,
-                              position_tol_mm=0.01)
+    strict = classify_motions(session_of([base, moved, rot_small, turned]),
+                              tolerances=Tolerances(orientation_deg=0.01, position_mm=0.01))
     assert [m.kind for m in strict] == ["reference", "translation", "general", "general"]
 
 
@@ -47,7 +47,7 @@ def test_position_tolerance_follows_the_length_unit():
     turned[:3, :3] = Rotation.from_rotvec([0, 12, 0], degrees=True).as_matrix()
     turned[:3, 3] += [0, 3e-5, 0]  # 0.03 mm, in metres
     assert classify_motions(session_of([base, turned], unit="m"))[1].kind == "rotation"
-    assert classify_motions(session_of([base, turned], unit="m"), position_tol_mm=0.01)[1].kind == "general"
+    assert classify_motions(session_of([base, turned], unit="m"), tolerances=Tolerances(position_mm=0.01))[1].kind == "general"
 
 
 def test_translation_b_is_the_reversed_flange_displacement_in_the_reference_flange_frame():

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfcal.lab.montecarlo import run_trials, world_bound
+from selfcal.lab.montecarlo import simulate_trials, world_bound
 from selfcal.sim.scenes import scene_world
 
 #: Trials per level. At 1 px the paper's scene (2 points, 7 degrees of freedom) is in the non-linear regime:
@@ -27,7 +27,7 @@ COVERAGE = ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotatio
 @pytest.mark.parametrize("noise", [0.1, 0.5, 1.0])
 def test_refined_reaches_the_bound_and_its_standard_errors_are_calibrated(scene, noise):
     world = scene_world(scene)
-    results = run_trials(world, methods={"refined": {"skew": "free", "pixel_noise_px": noise}}, trials=TRIALS[scene],
+    results = simulate_trials(world, methods={"refined": {"skew": True, "pixel_noise_px": noise}}, trials=TRIALS[scene],
                          rng=np.random.default_rng(int(noise * 10) + (0 if scene == "paper" else 100)),
                          image_noise_px=noise)["refined"]
     assert results.failures == 0
@@ -42,7 +42,7 @@ def test_refined_reaches_the_bound_and_its_standard_errors_are_calibrated(scene,
 def test_robot_noise_in_the_weighting_and_the_covariance():
     world = scene_world("rich")
     robot = (0.05, 0.01)  # mm, deg
-    results = run_trials(world, methods={"refined": {"skew": "free", "pixel_noise_px": 0.2, "robot_noise": robot}},
+    results = simulate_trials(world, methods={"refined": {"skew": True, "pixel_noise_px": 0.2, "robot_noise": robot}},
                          trials=TRIALS["rich"], rng=np.random.default_rng(7), image_noise_px=0.2,
                          motion_noise_mm=robot[0], rotation_noise_deg=robot[1])["refined"]
     bound = world_bound(world, image_noise_px=0.2, robot_noise=(robot[0], np.radians(robot[1])))

@@ -12,7 +12,7 @@ from selfcal.cli import cli
 from selfcal.lab.series import CSV_COLUMNS, PARAMETERS, SERIES, statistics
 from selfcal.sim.paper import paper_world
 
-from test_model import fisher_by_finite_differences
+from helpers import fisher_by_finite_differences
 
 
 def read_rows(path):

@@ -2,25 +2,23 @@
 
 from __future__ import annotations
 
-import csv
 import json
 
 import cv2
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
-from selfcal.cli import cli
+from helpers import run_cli as run, write_pose_csv
 from selfcal.errors import InputError
 from selfcal.vision.extract import extract
-from selfcal.geometry import make_transform, transform_to_pose
-from selfcal.io.pose_files import csv_columns, natural_key, read_pose_csv, read_poses, read_rowmajor4x4
+from selfcal.geometry import make_transform
+from selfcal.io.pose_files import natural_key
 from selfcal.sim.render import background_card, board_card, render_world
 from selfcal.sim.scenes import rich_world
 from selfcal.sim.world import World
 from selfcal.solvers import calibrate
-from selfcal.lab.montecarlo import calibration_errors
+from selfcal.lab.montecarlo import errors_of
 
 WORLD = rich_world()
 
@@ -49,8 +47,8 @@ def test_render_extract_solve_recovers_the_truth_within_the_predicted_error(rend
     assert np.nanmax(np.abs(error)) < 1.0  # every point is the right physical point
     assert np.sqrt(np.nanmean(error**2)) < 0.15
     assert np.isfinite(error).all(axis=2).mean() > 0.95
-    calibration = calibrate(session, "refined", skew="free", pixel_noise_px=0.1)
-    errors = calibration_errors(calibration, WORLD)
+    calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.1)
+    errors = errors_of(calibration.K, calibration.T_flange_camera, WORLD)
     std = calibration.uncertainty.std
     for name in ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
                  "translation_y", "translation_z"):
@@ -66,8 +64,8 @@ def test_template_tracking_from_seeds(tmp_path):
     error = session.points_px - WORLD.project()
     assert np.isfinite(error).all(axis=2).mean() > 0.9
     assert np.nanmax(np.abs(error)) < 1.5
-    calibration = calibrate(session, "refined", skew="free", pixel_noise_px=0.3)
-    assert calibration_errors(calibration, WORLD)["rotation_deg"] < 0.2
+    calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.3)
+    assert errors_of(calibration.K, calibration.T_flange_camera, WORLD)["rotation_deg"] < 0.2
 
 
 def board_world(rolls_deg):
@@ -100,68 +98,13 @@ def test_chessboard_numbering_follows_the_robot_even_when_the_camera_rolls_over(
     assert np.nanmax(np.abs(error)) < 0.2
 
 
-def write_csv(path, poses, convention, names=None, degrees=True):
-    columns = csv_columns(convention)
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow((["image"] if names else []) + columns)
-        for i, T in enumerate(poses):
-            writer.writerow(([names[i]] if names else []) + transform_to_pose(T, convention, degrees=degrees))
-
-
-@pytest.mark.parametrize("convention", ["xyz_quat_wxyz", "xyz_quat_xyzw", "kuka_abc", "fanuc_wpr", "ur_rotvec",
-                                        "abb_quat", "matrix", "xyz_euler_ZYX"])
-def test_csv_poses_round_trip(tmp_path, convention):
-    path = tmp_path / "poses.csv"
-    write_csv(path, WORLD.T_base_flange, convention, degrees=convention != "ur_rotvec")
-    poses, names = read_pose_csv(path, convention, degrees=convention != "ur_rotvec")
-    assert names is None and np.allclose(poses, WORLD.T_base_flange, atol=1e-9)
-
-
-def test_csv_columns_in_any_order_and_the_image_column(tmp_path):
-    path = tmp_path / "poses.csv"
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["QW", "x", "image", "z", "y", "qz", "qy", "qx"])
-        for i, T in enumerate(WORLD.T_base_flange):
-            x, y, z, qw, qx, qy, qz = transform_to_pose(T, "xyz_quat_wxyz", degrees=True)
-            writer.writerow([qw, x, f"img{i}.png", z, y, qz, qy, qx])
-    poses, names = read_pose_csv(path, "xyz_quat_wxyz", degrees=True)
-    assert names == [f"img{i}.png" for i in range(len(WORLD.names))]
-    assert np.allclose(poses, WORLD.T_base_flange, atol=1e-9)
-
-
-def test_pose_file_errors(tmp_path):
-    bad = tmp_path / "bad.csv"
-    bad.write_text("x,y,z,a,b\n1,2,3,4,5\n")
-    with pytest.raises(InputError, match="lacks column.*c"):
-        read_pose_csv(bad, "kuka_abc", degrees=True)
-    bad.write_text("x,y,z,a,b,c\n1,2,3,4,five,6\n")
-    with pytest.raises(InputError, match="line 2"):
-        read_pose_csv(bad, "kuka_abc", degrees=True)
-    with pytest.raises(InputError, match="--angle-unit"):
-        read_poses(str(bad), "csv:kuka_abc")
-    text = tmp_path / "poses.txt"
-    text.write_text("1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n1 0 0 0\n")
-    with pytest.raises(InputError, match="line 2"):
-        read_rowmajor4x4(text)
-    with pytest.raises(InputError, match="unknown pose format"):
-        read_poses(str(text), "rowmajor3x4")
-    assert sorted(["im10.png", "im2.png", "im1.png"], key=natural_key) == ["im1.png", "im2.png", "im10.png"]
-
-
-def run(*args):
-    result = CliRunner().invoke(cli, [str(a) for a in args])
-    return result.exit_code, result.stdout, result.stderr
-
-
 def test_extract_on_the_command_line_with_csv_poses_and_overlays(rendered, tmp_path):
     feature, folder, paths = rendered
     poses_mm = WORLD.T_base_flange.copy()
     poses_m = poses_mm.copy()
     poses_m[:, :3, 3] /= 1000.0
     names = [p.name for p in paths][::-1]  # rows in another order than the images: paired by name
-    write_csv(tmp_path / "poses.csv", poses_m[::-1], "ur_rotvec", names=names, degrees=False)
+    write_pose_csv(tmp_path / "poses.csv", poses_m[::-1], "ur_rotvec", names=names, degrees=False)
     out = tmp_path / "session.json"
     detector = "circles" if feature == "rings" else "crosses"
     code, stdout, stderr = run("extract", "--images", folder / "*.png", "--poses", tmp_path / "poses.csv",

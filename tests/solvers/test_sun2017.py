@@ -6,29 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from selfcal.result import WarningKind
 from selfcal.errors import DegenerateError, InputError
 from selfcal.io.session_file import load_session, write_session
 from selfcal.session import Session, Station
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World, random_world
-from selfcal.solvers.sun2017 import solve_sun2017
 
-from test_geometry import ALL_CONVENTIONS
-
-
-def relative_errors(calibration, world: World, length_scale=1.0):
-    """Largest relative intrinsics error, hand-eye rotation error (rad) and relative translation error."""
-    K_err = np.abs(calibration.K - world.K).max() / world.K[0, 0]
-    R_err = np.linalg.norm(Rotation.from_matrix(
-        calibration.T_flange_camera[:3, :3].T @ world.T_flange_camera[:3, :3]).as_rotvec())
-    t_true = world.T_flange_camera[:3, 3] * length_scale
-    t_err = np.linalg.norm(calibration.T_flange_camera[:3, 3] - t_true) / np.linalg.norm(t_true)
-    return K_err, R_err, t_err
-
-
-def assert_exact(calibration, world, length_scale=1.0, tol=1e-8):
-    K_err, R_err, t_err = relative_errors(calibration, world, length_scale)
-    assert K_err < tol and R_err < tol and t_err < tol, (K_err, R_err, t_err)
+from helpers import ALL_CONVENTIONS, assert_exact, relative_errors, solve
 
 
 @pytest.mark.parametrize("seed", range(60))
@@ -37,16 +22,16 @@ def test_exact_on_random_worlds(seed):
     n_rot = int(rng.integers(0, 4))
     world = random_world(rng, n_points=int(rng.integers(2, 7)), n_translations=int(rng.integers(3, 7)),
                          n_rotations=n_rot, n_general=max(0, 2 - n_rot) + int(rng.integers(0, 2)))
-    calibration = solve_sun2017(world.to_session())
+    calibration = solve("sun2017", world.to_session())
     assert_exact(calibration, world)
-    assert [w for w in calibration.warnings if "outside" not in w] == []
-    assert calibration.stations["translations"] == [n for n, k in zip(world.names, world.kinds)
+    assert [w for w in calibration.warnings if w.kind != WarningKind.OUTSIDE_IMAGE] == []
+    assert list(calibration.motion_groups["translations"]) == [n for n, k in zip(world.names, world.kinds)
                                                      if k == "translation"]
 
 
 def test_paper_scene_is_exact():
     world = paper_world()
-    calibration = solve_sun2017(world.to_session())
+    calibration = solve("sun2017", world.to_session())
     assert_exact(calibration, world, tol=1e-10)
     # The paper's own numbers, independently of how the world is stored.
     assert np.allclose(calibration.intrinsics.as_dict()["fu"], 800.0, atol=1e-8)
@@ -67,7 +52,7 @@ def test_same_world_in_every_convention_gives_the_same_result(tmp_path):
         for angle_unit in ("deg", "rad"):
             path = tmp_path / f"{convention}-{angle_unit}.yaml"
             write_session(world.to_session(), path, pose_convention=convention, angle_unit=angle_unit)
-            results.append(solve_sun2017(load_session(path)))
+            results.append(solve("sun2017", load_session(path)))
     for calibration in results:
         assert_exact(calibration, world)
         assert np.allclose(calibration.T_flange_camera, results[0].T_flange_camera, atol=1e-9)
@@ -76,7 +61,7 @@ def test_same_world_in_every_convention_gives_the_same_result(tmp_path):
 
 def test_metres_and_millimetres_agree():
     world = random_world(np.random.default_rng(8), n_general=1)
-    in_m = solve_sun2017(world.to_session(length_unit="m"))
+    in_m = solve("sun2017", world.to_session(length_unit="m"))
     assert in_m.length_unit == "m"
     assert_exact(in_m, world, length_scale=1e-3)
 
@@ -86,18 +71,18 @@ def test_station_order_and_reference_choice():
     session = world.to_session()
     stations = list(session.stations)
     shuffled = [stations[0], *np.random.default_rng(0).permutation(stations[1:])]
-    a = solve_sun2017(session)
-    b = solve_sun2017(Session(tuple(shuffled), session.reference, "mm", session.image_size))
+    a = solve("sun2017", session)
+    b = solve("sun2017", Session(tuple(shuffled), session.reference, "mm", session.image_size))
     assert np.allclose(a.T_flange_camera, b.T_flange_camera, atol=1e-10)
     # The reference need not be first in the file.
     moved = Session(tuple([*stations[1:4], stations[0], *stations[4:]]), "s0", "mm", session.image_size)
-    assert_exact(solve_sun2017(moved), world)
+    assert_exact(solve("sun2017", moved), world)
 
 
 def test_equal_depth_assumption_matters():
     # The paper's method is exact only at equal depths; 10 mm on P1 already costs pixels on u0.
     offset = paper_world(depth_offset_mm=10.0)
-    calibration = solve_sun2017(offset.to_session())
+    calibration = solve("sun2017", offset.to_session())
     assert abs(calibration.intrinsics.u0 - 400.0) > 1.0
 
 
@@ -110,13 +95,13 @@ def session_without(world, keep):
 def test_two_translations_are_refused():
     world = random_world(np.random.default_rng(2))
     with pytest.raises(DegenerateError, match="2 pure translation.*s1, s2"):
-        solve_sun2017(session_without(world, {"s0", "s1", "s2", "s4", "s5"}))
+        solve("sun2017", session_without(world, {"s0", "s1", "s2", "s4", "s5"}))
 
 
 def test_one_rotation_is_refused():
     world = random_world(np.random.default_rng(2))
     with pytest.raises(DegenerateError, match="1 rotating motion.*s4"):
-        solve_sun2017(session_without(world, {"s0", "s1", "s2", "s3", "s4"}))
+        solve("sun2017", session_without(world, {"s0", "s1", "s2", "s3", "s4"}))
 
 
 def _with_poses(world, poses):
@@ -137,10 +122,10 @@ def test_coplanar_and_collinear_translations_are_refused():
 
     coplanar = _with_poses(world, [T0, shifted([30, 0, 0]), shifted([0, 30, 0]), shifted([20, 20, 0]), *rotations])
     with pytest.raises(DegenerateError, match="translations s1, s2, s3 are coplanar"):
-        solve_sun2017(coplanar.to_session())
+        solve("sun2017", coplanar.to_session())
     collinear = _with_poses(world, [T0, shifted([30, 0, 0]), shifted([-20, 0, 0]), shifted([50, 0, 0]), *rotations])
     with pytest.raises(DegenerateError, match="collinear"):
-        solve_sun2017(collinear.to_session())
+        solve("sun2017", collinear.to_session())
 
 
 def test_parallel_rotation_axes_are_refused():
@@ -155,7 +140,7 @@ def test_parallel_rotation_axes_are_refused():
         turns.append(T)
     parallel = _with_poses(world, [*world.T_base_flange[:4], *turns])
     with pytest.raises(DegenerateError, match="parallel axes"):
-        solve_sun2017(parallel.to_session())
+        solve("sun2017", parallel.to_session())
 
 
 def test_missing_point_is_refused_with_station_and_point():
@@ -165,16 +150,16 @@ def test_missing_point_is_refused_with_station_and_point():
     points[2] = np.nan
     stations[4] = Station(stations[4].name, stations[4].T_base_flange, points)
     with pytest.raises(InputError, match="station 's4', field 'points': point 2"):
-        solve_sun2017(Session(tuple(stations), session.reference, "mm", session.image_size, source="x.yaml"))
+        solve("sun2017", Session(tuple(stations), session.reference, "mm", session.image_size, source="x.yaml"))
 
 
 def test_a_repeat_of_the_reference_is_ignored_with_a_warning():
     world = random_world(np.random.default_rng(12))
     repeated = _with_poses(world, [*world.T_base_flange, world.T_base_flange[0]])
-    calibration = solve_sun2017(repeated.to_session())
+    calibration = solve("sun2017", repeated.to_session())
     assert_exact(calibration, world)
-    assert calibration.stations["repeats"] == ["s6"]
-    assert any("s6" in w for w in calibration.warnings)
+    assert calibration.motion_groups["repeats"] == ("s6",)
+    assert any("s6" in w.message for w in calibration.warnings)
 
 
 def test_mirrored_points_are_refused_not_answered():
@@ -182,4 +167,4 @@ def test_mirrored_points_are_refused_not_answered():
     session = random_world(np.random.default_rng(13)).to_session()
     flipped = tuple(Station(s.name, s.T_base_flange, s.points_px[:, ::-1].copy()) for s in session.stations)
     with pytest.raises(DegenerateError, match="negative focal length"):
-        solve_sun2017(Session(flipped, session.reference, "mm", session.image_size))
+        solve("sun2017", Session(flipped, session.reference, "mm", session.image_size))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from selfcal.result import WarningKind
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World
 from selfcal.solvers import calibrate
@@ -13,11 +14,11 @@ from selfcal.solvers.uncertainty import cramer_rao_bound
 def paper_with_translations(camera_directions, scale=40.0):
     """The paper's scene with translations given as camera-frame directions of the flange's motion."""
     world = paper_world()
-    T0 = world.T_base_flange[0]
-    R_base_camera = (T0 @ world.T_flange_camera)[:3, :3]
-    poses = [T0]
+    T_base_flange_ref = world.T_base_flange[0]
+    R_base_camera = (T_base_flange_ref @ world.T_flange_camera)[:3, :3]
+    poses = [T_base_flange_ref]
     for d in camera_directions:
-        T = T0.copy()
+        T = T_base_flange_ref.copy()
         T[:3, 3] += R_base_camera @ (scale * np.asarray(d, float) / np.linalg.norm(d))
         poses.append(T)
     poses += list(world.T_base_flange[4:])
@@ -29,15 +30,16 @@ def paper_with_translations(camera_directions, scale=40.0):
 def test_translation_along_a_camera_axis_is_reported_not_refused():
     world = paper_with_translations([[0, 0, 1], [1, 2, 1], [-2, 1, 2]])
     calibration = calibrate(world.to_session(), "linear", pixel_noise_px=0.5)
-    warning = next(w for w in calibration.warnings if "t1" in w and "axis" in w)
-    assert "camera's z axis" in warning and "predicted (Cramér-Rao, 0.5 px): fu +-" in warning
+    warning = next(w for w in calibration.warnings if "t1" in w.message and "axis" in w.message)
+    assert warning.kind == WarningKind.PLAN
+    assert "camera's z axis" in warning.message and "predicted (Cramér-Rao, 0.5 px): fu +-" in warning.message
     assert abs(calibration.intrinsics.fu - 800) < 1e-8  # and it is not degenerate
 
 
 def test_two_translations_parallel_to_a_camera_plane():
     world = paper_with_translations([[1, 2, 0], [2, -1, 0.02], [-2, 1, 2]])
     calibration = calibrate(world.to_session(), "sun2017", pixel_noise_px=0.5)
-    assert any("t1, t2 are parallel to the camera's xy plane" in w for w in calibration.warnings)
+    assert any("t1, t2 are parallel to the camera's xy plane" in w.message for w in calibration.warnings)
     assert abs(calibration.intrinsics.u0 - 400) < 1e-8
 
 
@@ -53,11 +55,11 @@ def test_paper_degenerate_cases_are_not_singular_for_the_bound():
 def test_nearly_coplanar_translations_are_warned_of():
     world = paper_with_translations([[1, 0, 0], [0, 1, 0], [1, 1, 0.05]])
     calibration = calibrate(world.to_session(), "linear")
-    assert any("nearly coplanar" in w for w in calibration.warnings)
+    assert any("nearly coplanar" in w.message for w in calibration.warnings)
 
 
 def test_small_motions_are_warned_of():
     world = paper_with_translations([[1, 2, 1], [2, -1, 1], [-2, 1, 2]], scale=0.5)
     calibration = calibrate(world.to_session(), "linear", pixel_noise_px=0.5)
-    small = [w for w in calibration.warnings if "moves the points by at most" in w]
-    assert {w.split()[1] for w in small} == {"t1", "t2", "t3"}
+    small = [w for w in calibration.warnings if "moves the points by at most" in w.message]
+    assert {w.message.split()[1] for w in small} == {"t1", "t2", "t3"}

@@ -12,13 +12,9 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
+from helpers import run_cli as run
 from selfcal.cli import cli
-from selfcal.io.result_file import load_truth
-
-
-def run(*args):
-    result = CliRunner().invoke(cli, [str(a) for a in args])
-    return result.exit_code, result.stdout, result.stderr
+from selfcal.sim.truth_file import load_truth
 
 
 def run_process(*args):

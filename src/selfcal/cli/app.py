@@ -1,0 +1,53 @@
+"""The ``selfcal`` command group, its error mapping and the console entry point.
+
+Exit codes: 0 success, 1 a calibration whose verdict is ``failed``, 2 bad input or a calibration that cannot
+be computed (one line on stderr), 3 an internal error.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import click
+
+from selfcal.errors import SelfcalError
+
+INPUT_ERROR_EXIT = 2
+FAILED_VERDICT_EXIT = 1
+INTERNAL_ERROR_EXIT = 3
+
+
+class CommandError(click.ClickException):
+    """A one-line error for the user, exit code 2."""
+
+    exit_code = INPUT_ERROR_EXIT
+
+    def show(self, file=None):
+        click.echo(f"selfcal: error: {self.format_message()}", err=True)
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except SelfcalError as error:
+            raise CommandError(str(error)) from None
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="selfcal")
+def cli():
+    """Target-free calibration of an eye-in-hand camera: intrinsics and hand-eye transform together."""
+
+
+def main() -> None:
+    """Console entry point: no Python traceback reaches the user unless SELFCAL_DEBUG is set."""
+    try:
+        cli(prog_name="selfcal")
+    except Exception as error:  # noqa: BLE001 - the last line of defence of a command-line tool
+        if os.environ.get("SELFCAL_DEBUG"):
+            raise
+        click.echo(f"selfcal: internal error: {type(error).__name__}: {error} "
+                   "(run with SELFCAL_DEBUG=1 for the traceback, and please report it)", err=True)
+        sys.exit(INTERNAL_ERROR_EXIT)

@@ -1,0 +1,78 @@
+"""``selfcal extract``: images and robot poses to a session (imports OpenCV)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from selfcal.cli.options import parse_prior, pixel_noise_option, prior_options
+from selfcal.errors import InputError
+from selfcal.io.pose_files import pair_images_with_poses
+from selfcal.io.session_file import write_session
+
+#: Notes printed in full before the rest is counted.
+NOTES_SHOWN = 20
+
+
+@click.command()
+@click.option("--images", "image_glob", required=True, metavar="GLOB",
+              help="Image files, e.g. 'data/*.png' (sorted by name, digits as numbers).")
+@click.option("--poses", "poses_source", required=True, metavar="FILE",
+              help="Robot poses (T_base_flange); for visp_yaml a glob of per-pose files.")
+@click.option("--pose-format", required=True, metavar="FORMAT",
+              help="rowmajor4x4 (16 numbers a line), visp_yaml, or csv:CONVENTION (a CSV with a header).")
+@click.option("--units", type=click.Choice(["mm", "m"]), default=None,
+              help="Length unit of the poses (required unless the format defines it).")
+@click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default=None,
+              help="Angle unit of CSV poses with Euler angles or rotation vectors.")
+@click.option("--detector", required=True, metavar="D",
+              help="circles, crosses, template, chessboard:COLSxROWS or charuco:COLSxROWS:SQUARE_MM:DICT.")
+@click.option("--points", default=None, metavar="SPEC",
+              help="auto:N, board corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
+                   "[default: every board corner; auto:8 for other detectors].")
+@click.option("--reference", default=None, metavar="NAME",
+              help="Reference image [default: the one whose orientation the most images share].")
+@click.option("--overlays", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write a PNG per image with every detection and its id drawn.")
+@pixel_noise_option("Expected noise of the points (for the correspondence checks).")
+@prior_options
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Session file to write (.json for JSON, else YAML).")
+def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, points, reference, overlays,
+            pixel_noise, prior_intrinsics, prior_mount, out):
+    """Detect and track feature points in images and write a session with the robot poses.
+
+    \b
+    Examples:
+      selfcal extract --images 'cell/*.png' --poses cell/poses.txt --pose-format rowmajor4x4 --units m \\
+          --detector charuco:12x9:60:DICT_5X5_1000 --points 0,87 --out cell.json
+      selfcal extract --images 'run/*.png' --poses run/poses.csv --pose-format csv:kuka_abc --units mm \\
+          --angle-unit deg --detector circles --points auto:8 --out run.yaml
+    """
+    from selfcal.vision.extract import extract as run_extract
+    from selfcal.vision.extract import load_gray
+    from selfcal.vision.overlays import write_overlays
+
+    images, poses, format_unit = pair_images_with_poses(image_glob, poses_source, pose_format, angle_unit=angle_unit)
+    if format_unit is not None and units not in (None, format_unit):
+        raise InputError(f"--units {units}: {pose_format} poses are in {format_unit}")
+    length_unit = units or format_unit
+    if length_unit is None:
+        raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
+    prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
+    extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
+                             reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior)
+    write_session(extraction.session, out)
+    session = extraction.session
+    seen = np.all(np.isfinite(session.points_px), axis=2)
+    click.echo(f"wrote {out}: {len(session.stations)} stations, {session.n_points} points, "
+               f"{int(seen.sum())} of {seen.size} observations found (reference {session.reference})")
+    for note in extraction.notes[:NOTES_SHOWN]:
+        click.echo(f"  - {note}")
+    if len(extraction.notes) > NOTES_SHOWN:
+        click.echo(f"  ... and {len(extraction.notes) - NOTES_SHOWN} more")
+    if overlays:
+        written = write_overlays(overlays, [load_gray(p) for p in images], extraction)
+        click.echo(f"overlays: {len(written)} images in {overlays}")

@@ -1,0 +1,68 @@
+"""``selfcal simulate``: a simulated session and its truth file; optionally its rendered images (OpenCV)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+import numpy as np
+
+from selfcal.cli.options import pose_convention
+from selfcal.sim.scenes import FEATURES, SCENES, scene_world
+from selfcal.sim.truth_file import write_simulation
+
+
+@click.command()
+@click.option("--scene", type=click.Choice(SCENES), default="paper", show_default=True,
+              help="paper: Sun et al. 2017, Section IV and Table II; rich: 8 points, 6 translations and 4 "
+                   "general motions that keep the points in view.")
+@click.option("--image-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, metavar="PX",
+              help="Standard deviation of Gaussian noise on each image coordinate.")
+@click.option("--motion-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, metavar="MM",
+              help="Standard deviation of Gaussian noise on each recorded flange position coordinate.")
+@click.option("--depth-offset", type=float, default=0.0, show_default=True, metavar="MM",
+              help="Added to the depth of P1 in the reference view (breaks the paper's equal-depth assumption).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise generator.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Session file to write (.json for JSON, else YAML).")
+@click.option("--truth", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Truth file to write [default: OUT with the suffix .truth.json].")
+@click.option("--units", type=click.Choice(["mm", "m"]), default="mm", show_default=True,
+              help="Length unit of the written poses.")
+@click.option("--pose-convention", default="xyz_quat_wxyz", show_default=True, callback=pose_convention,
+              help="How the flange poses are written (any pose_convention of the session format).")
+@click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default="deg", show_default=True,
+              help="Angle unit for Euler and rotation-vector poses.")
+@click.option("--render", "render_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also render an image per station into this folder (a sticker at every point, a textured "
+                   "wall behind) and name the images in the session.")
+@click.option("--feature", type=click.Choice(FEATURES), default="rings", show_default=True,
+              help="With --render: the sticker drawn at each point.")
+@click.option("--blur", type=click.FloatRange(min=0), default=0.7, show_default=True, metavar="PX",
+              help="With --render: Gaussian blur of the images.")
+@click.option("--gray-noise", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="LEVELS",
+              help="With --render: Gaussian noise of the images in gray levels.")
+def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
+             angle_unit, render_dir, feature, blur, gray_noise):
+    """Write a simulated session (absolute flange poses) and its truth file; optionally render its images.
+
+    \b
+    Examples:
+      selfcal simulate --scene paper --image-noise 0.5 --seed 1 --out paper.yaml
+      selfcal simulate --scene rich --render images/ --feature rings --out rich.yaml
+    """
+    world = scene_world(scene, depth_offset_mm=depth_offset)
+    truth = truth or out.with_suffix(".truth.json")
+    rng = np.random.default_rng(seed)
+    images = None
+    if render_dir is not None:
+        from selfcal.sim.render import render_world
+
+        paths = render_world(world, render_dir, feature=feature, blur_px=blur, noise=gray_noise, rng=rng)
+        images = [Path(os.path.relpath(p.resolve(), out.parent.resolve())).as_posix() for p in paths]
+    write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
+                     length_unit=units, pose_convention=pose_convention, angle_unit=angle_unit, seed=seed,
+                     images=images)
+    click.echo(f"wrote {out} ({len(world.names)} stations, {len(world.points_base)} points) and {truth}"
+               + (f"; images in {render_dir}" if render_dir else ""))

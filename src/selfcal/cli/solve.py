@@ -1,0 +1,83 @@
+"""``selfcal solve``: calibrate session files and print a table or JSON."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from selfcal.camera import DISTORTION_MODELS
+from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT
+from selfcal.cli.options import parse_prior, pixel_noise_option, prior_options, robot_noise, tolerance_options
+from selfcal.cli.text import format_calibration
+from selfcal.errors import SelfcalError
+from selfcal.io.result_file import result_to_dict
+from selfcal.io.session_file import load_session
+from selfcal.result import Verdict
+from selfcal.solvers import DEFAULT_METHOD, calibrate
+from selfcal.solvers.options import Loss, Method, Options, RefineOptions
+
+
+@click.command()
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--method", type=click.Choice([m.value for m in Method]), default=DEFAULT_METHOD.value,
+              show_default=True, help="sun2017: the paper's linear method; linear: without its equal-depth "
+                                      "assumption; refined: maximum likelihood with standard errors.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one selfcal-result/1 JSON object per session, one per line.")
+@click.option("--skew", type=click.Choice(["zero", "free"]), default="zero", show_default=True,
+              help="refined: fix the skew at 0 or estimate it.")
+@click.option("--distortion", type=click.Choice(list(DISTORTION_MODELS)), default="none", show_default=True,
+              help="refined: lens distortion coefficients to estimate (OpenCV's model).")
+@click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,
+              help="refined: robust loss.")
+@click.option("--loss-scale", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              metavar="PX", help="refined: scale of the robust loss in pixels.")
+@pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations.")
+@click.option("--robot-noise", callback=robot_noise, default=None, metavar="MM,DEG",
+              help="refined: noise of the recorded flange poses (position mm, orientation deg), put into the "
+                   "weighting and the covariance.")
+@prior_options
+@tolerance_options
+def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_noise, robot_noise,
+          prior_intrinsics, prior_mount, tolerances):
+    """Calibrate from one or more session files (selfcal-session/1, JSON or YAML).
+
+    Exit code 0 when every calibration is good or poor, 1 when one has the verdict failed, 2 on bad input.
+
+    \b
+    Examples:
+      selfcal solve cell.yaml
+      selfcal solve cell.yaml --distortion k1k2 --robot-noise 0.5,0.05 --pixel-noise 0.2
+      selfcal solve a.yaml b.json --json --method linear
+    """
+    input_failed = verdict_failed = False
+    for index, path in enumerate(sessions):
+        try:
+            session = load_session(path)
+            options = Options(pixel_noise_px=pixel_noise, tolerances=tolerances)
+            if method == Method.REFINED:
+                options = RefineOptions(pixel_noise_px=pixel_noise, tolerances=tolerances, skew=skew == "free",
+                                        distortion=distortion, loss=loss, loss_scale_px=loss_scale,
+                                        robot_noise=robot_noise,
+                                        prior=parse_prior(session.length_unit, prior_intrinsics, prior_mount))
+            calibration = calibrate(session, method, options)
+        except SelfcalError as error:
+            message = str(error)
+            if not message.startswith(str(path)):
+                message = f"{path}: {message}"
+            click.echo(f"selfcal: error: {message}", err=True)
+            input_failed = True
+            continue
+        verdict_failed |= calibration.verdict == Verdict.FAILED
+        if as_json:
+            click.echo(json.dumps(result_to_dict(calibration, session=str(path), point_names=session.point_names)))
+        else:
+            if index:
+                click.echo("")
+            click.echo(format_calibration(calibration, session=str(path)))
+    if input_failed:
+        sys.exit(INPUT_ERROR_EXIT)
+    if verdict_failed:
+        sys.exit(FAILED_VERDICT_EXIT)

@@ -1,0 +1,140 @@
+"""The options of the calibration methods, as typed values checked once when they are made.
+
+Every method has the signature ``(session, plan, options) -> Calibration``; :class:`Options` holds what every
+method shares (the expected image noise, the station classification tolerances, the verdict thresholds),
+:class:`RefineOptions` adds what only ``refined`` has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from enum import StrEnum
+
+import numpy as np
+
+from selfcal.camera import DistortionModel
+from selfcal.errors import InputError
+from selfcal.motions import Tolerances
+from selfcal.solvers.verdict import Thresholds
+
+#: Default expected image noise (px) used to weigh residuals and to judge them.
+PIXEL_NOISE_PX = 0.5
+
+
+def _parse(enum: type[StrEnum], value, what: str):
+    try:
+        return enum(value)
+    except ValueError:
+        raise InputError(f"unknown {what} {value!r}; use one of {', '.join(m.value for m in enum)}") from None
+
+
+class Method(StrEnum):
+    """The calibration methods."""
+
+    SUN2017 = "sun2017"  # the paper's linear method, exactly
+    LINEAR = "linear"  # the paper's equations without its equal-depth assumption
+    REFINED = "refined"  # maximum likelihood on the reprojection error
+
+    @classmethod
+    def parse(cls, value) -> Method:
+        return _parse(cls, value, "method")
+
+
+class Loss(StrEnum):
+    """Losses of the refinement (scipy's names)."""
+
+    LINEAR = "linear"
+    HUBER = "huber"
+    SOFT_L1 = "soft_l1"
+    CAUCHY = "cauchy"
+
+    @classmethod
+    def parse(cls, value) -> Loss:
+        return _parse(cls, value, "loss")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A starting point for refinement: intrinsics and hand-eye transform (session length unit)."""
+
+    K: np.ndarray
+    T_flange_camera: np.ndarray
+
+
+@dataclass(frozen=True)
+class Options:
+    """What every method takes.
+
+    Attributes
+    ----------
+    pixel_noise_px : float
+        Expected image noise: for the verdict, the plan diagnostics and (method ``refined``) the weights.
+    tolerances : Tolerances
+        Station classification tolerances.
+    thresholds : Thresholds
+        When the verdict is ``poor`` or ``failed``.
+    """
+
+    pixel_noise_px: float = PIXEL_NOISE_PX
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    thresholds: Thresholds = field(default_factory=Thresholds)
+
+    def __post_init__(self):
+        if not self.pixel_noise_px > 0:
+            raise InputError(f"the expected pixel noise must be positive, got {self.pixel_noise_px}")
+
+
+@dataclass(frozen=True)
+class RefineOptions(Options):
+    """The options of method ``refined``.
+
+    Attributes
+    ----------
+    skew : bool
+        Whether the skew is estimated (else fixed at 0).
+    distortion : DistortionModel
+        Lens distortion coefficients to estimate (OpenCV's model).
+    loss : Loss
+        Robust loss; ``loss_scale_px`` is its scale in pixels.
+    loss_scale_px : float
+    robot_noise : tuple of float or None
+        ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
+        pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
+    prior : Prior or None
+        Start from these intrinsics and hand-eye transform instead of the linear method.
+    """
+
+    skew: bool = False
+    distortion: DistortionModel = DistortionModel.NONE
+    loss: Loss = Loss.LINEAR
+    loss_scale_px: float = 1.0
+    robot_noise: tuple[float, float] | None = None
+    prior: Prior | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "distortion", DistortionModel.parse(self.distortion))
+        object.__setattr__(self, "loss", Loss.parse(self.loss))
+        if not isinstance(self.skew, (bool, np.bool_)):
+            raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")
+        if not self.loss_scale_px > 0:
+            raise InputError(f"the loss scale must be positive, got {self.loss_scale_px}")
+        if self.robot_noise is not None:
+            sigma_mm, sigma_deg = self.robot_noise
+            if not (sigma_mm > 0 and sigma_deg > 0):
+                raise InputError(f"robot noise must be two positive numbers (mm, deg), got {self.robot_noise}")
+
+
+#: The options type of each method.
+OPTIONS = {Method.SUN2017: Options, Method.LINEAR: Options, Method.REFINED: RefineOptions}
+
+
+def options_for(method: Method, **values) -> Options:
+    """The options of ``method`` from keyword values (an :class:`InputError` for one it does not take)."""
+    kind = OPTIONS[method]
+    known = {f.name for f in fields(kind)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise InputError(f"method {method} takes no option {', '.join(unknown)}; its options are "
+                         f"{', '.join(sorted(known))}")
+    return kind(**values)

@@ -1,0 +1,104 @@
+"""The verdict on a calibration (``good``, ``poor``, ``failed``) and the residuals of the linear methods."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from selfcal.camera import project
+from selfcal.geometry import invert_transform
+from selfcal.result import Calibration, Residuals, Verdict
+from selfcal.session import Session
+from selfcal.solvers.triangulation import triangulate_points
+from selfcal.units import length_to_mm
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """When a calibration is ``poor`` or ``failed`` (translation limits in millimetres)."""
+
+    noise_ratio_poor: float = 3.0
+    noise_ratio_failed: float = 10.0
+    focal_relative_poor: float = 0.01
+    focal_relative_failed: float = 0.10
+    rotation_deg_poor: float = 0.5
+    rotation_deg_failed: float = 5.0
+    translation_mm_poor: float = 5.0
+    translation_mm_failed: float = 50.0
+    condition_poor: float = 1e12
+
+
+def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Residuals | None, np.ndarray]:
+    """Reprojection residuals of a calibration whose method does not fit points (the linear ones).
+
+    Points are triangulated from every station with the calibration, then reprojected.
+
+    Returns
+    -------
+    residuals : Residuals or None
+        None when no point could be triangulated.
+    points_base : numpy.ndarray, shape (N, 3)
+        The triangulated points, NaN where a point could not be placed.
+    """
+    K, distortion = calibration.K, calibration.distortion
+    T_base_camera = session.T_base_flange @ calibration.T_flange_camera
+    points = triangulate_points(K, distortion.vector, T_base_camera, session.points_px)
+    used = np.all(np.isfinite(points), axis=1)
+    if not used.any():
+        return None, points
+    predicted = project(K, distortion, invert_transform(T_base_camera), points[used])
+    observed = session.points_px[:, used]
+    station, point = np.nonzero(np.all(np.isfinite(observed), axis=-1))
+    residual = predicted[station, point] - observed[station, point]
+    return Residuals.from_observations(residual, station, np.flatnonzero(used)[point], session), points
+
+
+def judge(calibration: Calibration, *, pixel_noise_px: float,
+          thresholds: Thresholds = Thresholds()) -> tuple[Verdict, list[str]]:
+    """The verdict and its reasons."""
+    failed, poor = [], []
+    fit = calibration.fit
+    if fit is not None and not fit.converged:
+        failed.append("the refinement did not converge")
+    residuals = calibration.residuals
+    if residuals is not None:
+        noise = fit.noise_estimate_px if fit is not None else residuals.rms_px
+        ratio = noise / pixel_noise_px
+        text = (f"the image residuals ({noise:.3g} px) are {ratio:.1f} times the expected noise "
+                f"({pixel_noise_px:g} px)")
+        if ratio > thresholds.noise_ratio_failed:
+            failed.append(text + ": the data do not fit the model (wrong point order, units or pose "
+                                 "convention, a moving point, or unmodelled distortion)")
+        elif ratio > thresholds.noise_ratio_poor:
+            poor.append(text + ": check --pixel-noise, lens distortion (--distortion) and the robot's pose "
+                               "noise (--robot-noise)")
+    uncertainty = calibration.uncertainty
+    if uncertainty is not None:
+        std = uncertainty.std
+        if not np.isfinite(uncertainty.condition) or not all(np.isfinite(list(std.values()))):
+            failed.append("the data do not determine every parameter (singular normal matrix)")
+        else:
+            unit_mm = length_to_mm(1.0, calibration.length_unit)
+            checks = [
+                (std["fu"] / calibration.intrinsics.fu, thresholds.focal_relative_poor,
+                 thresholds.focal_relative_failed, f"fu's standard error is {std['fu']:.3g} px "
+                 f"({100 * std['fu'] / calibration.intrinsics.fu:.2g} % of fu)"),
+                (uncertainty.rotation_std_deg, thresholds.rotation_deg_poor, thresholds.rotation_deg_failed,
+                 f"the hand-eye rotation's standard error is {uncertainty.rotation_std_deg:.3g} deg"),
+                (uncertainty.translation_std * unit_mm, thresholds.translation_mm_poor,
+                 thresholds.translation_mm_failed,
+                 f"the hand-eye translation's standard error is {uncertainty.translation_std * unit_mm:.3g} mm"),
+            ]
+            for value, poor_limit, failed_limit, text in checks:
+                if value > failed_limit:
+                    failed.append(text)
+                elif value > poor_limit:
+                    poor.append(text)
+            if uncertainty.condition > thresholds.condition_poor:
+                poor.append(f"the problem is ill-conditioned (condition number {uncertainty.condition:.2g})")
+    if failed:
+        return Verdict.FAILED, failed + poor
+    if poor:
+        return Verdict.POOR, poor
+    return Verdict.GOOD, []

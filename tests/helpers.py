@@ -1,0 +1,126 @@
+"""Helpers shared by the tests: worlds, error measures, running a method or the command line."""
+
+from __future__ import annotations
+
+import numpy as np
+import csv
+
+from click.testing import CliRunner
+from scipy.spatial.transform import Rotation
+
+from selfcal.geometry import VENDOR_ALIASES, transform_to_pose
+from selfcal.io.pose_files import csv_columns
+from selfcal.motions import MotionPlan
+from selfcal.session import Session, Station
+from selfcal.sim.world import World, random_world
+from selfcal.solvers import METHODS
+from selfcal.solvers.options import Method, options_for
+
+#: Every pose convention, with Euler sequences of both kinds and the vendor aliases.
+ALL_CONVENTIONS = ["matrix", "xyz_quat_wxyz", "xyz_quat_xyzw", "xyz_rotvec", "xyz_euler_xyz",
+                   "xyz_euler_ZYX", "xyz_euler_zxz", "xyz_euler_YXY", *VENDOR_ALIASES]
+
+
+def solve(method: str, session: Session, **values):
+    """Run one method alone (no residuals of the linear methods, no plan warnings, no verdict)."""
+    method = Method.parse(method)
+    options = options_for(method, **values)
+    return METHODS[method](session, MotionPlan.of(session, options.tolerances), options)
+
+
+def relative_errors(calibration, world: World, length_scale=1.0):
+    """Largest relative intrinsics error, hand-eye rotation error (rad) and relative translation error."""
+    K_err = np.abs(calibration.K - world.K).max() / world.K[0, 0]
+    R_err = np.linalg.norm(Rotation.from_matrix(
+        calibration.T_flange_camera[:3, :3].T @ world.T_flange_camera[:3, :3]).as_rotvec())
+    t_true = world.T_flange_camera[:3, 3] * length_scale
+    t_err = np.linalg.norm(calibration.T_flange_camera[:3, 3] - t_true) / np.linalg.norm(t_true)
+    return K_err, R_err, t_err
+
+
+def assert_exact(calibration, world, length_scale=1.0, tol=1e-8):
+    K_err, R_err, t_err = relative_errors(calibration, world, length_scale)
+    assert K_err < tol and R_err < tol and t_err < tol, (K_err, R_err, t_err)
+
+
+def drop_points(session: Session, rng, share: float) -> Session:
+    """Hide a share of the observations away from the reference (each point stays seen somewhere)."""
+    stations = []
+    for station in session.stations:
+        points = station.points_px.copy()
+        if station.name != session.reference:
+            hide = rng.random(len(points)) < share
+            hide[int(rng.integers(len(points)))] = False
+            points[hide] = np.nan
+        stations.append(Station(station.name, station.T_base_flange, points))
+    return Session(tuple(stations), session.reference, session.length_unit, session.image_size)
+
+
+def draw_world_and_session(rng, hide_points: bool):
+    """2-20 points with depths within +-30 %, 3-10 translations, 2-6 rotations or general motions."""
+    n_rot = int(rng.integers(0, 4))
+    world = random_world(rng, n_points=int(rng.integers(2, 21)), n_translations=int(rng.integers(3, 11)),
+                         n_rotations=n_rot, n_general=int(rng.integers(max(0, 2 - n_rot), 7 - n_rot)),
+                         depth_spread=0.3)
+    session = world.to_session()
+    if world.points_base.shape[0] > 3 and hide_points:
+        session = drop_points(session, rng, 0.3)
+    return world, session
+
+
+def fisher_by_finite_differences(world: World, sigma: float, skew: bool):
+    """Fisher information of the calibration from the simulator's World.project, by central differences.
+
+    Parameters in the order of ModelSpec: intrinsics, rotation about camera axes (right perturbation of
+    R_flange_camera), flange-frame translation, then every point in the base frame.
+    """
+    names = ["fu", "fv", "skew", "u0", "v0"] if skew else ["fu", "fv", "u0", "v0"]
+    entry = {"fu": (0, 0), "fv": (1, 1), "skew": (0, 1), "u0": (0, 2), "v0": (1, 2)}
+    n_points = len(world.points_base)
+
+    def image(theta):
+        K = world.K.copy()
+        for i, name in enumerate(names):
+            K[entry[name]] = theta[i]
+        n = len(names)
+        T = world.T_flange_camera.copy()
+        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(theta[n:n + 3]).as_matrix()
+        T[:3, 3] = theta[n + 3:n + 6]
+        points = theta[n + 6:].reshape(n_points, 3)
+        moved = World(K=K, T_flange_camera=T, points_base=points, T_base_flange=world.T_base_flange,
+                      names=world.names, kinds=world.kinds, image_size=world.image_size)
+        return moved.project().ravel() / sigma
+
+    theta0 = np.concatenate([[world.K[entry[n]] for n in names], np.zeros(3), world.T_flange_camera[:3, 3],
+                             world.points_base.ravel()])
+    J = central_differences(image, theta0, step=1e-6)
+    return np.linalg.inv(J.T @ J)[: len(names) + 6, : len(names) + 6]
+
+
+def central_differences(f, x, step=1e-6):
+    """The Jacobian of ``f`` at ``x`` by central differences."""
+    f0 = f(x)
+    J = np.zeros((f0.size, x.size))
+    for i in range(x.size):
+        dx = np.zeros_like(x)
+        dx[i] = step * max(1.0, abs(x[i]))
+        J[:, i] = (f(x + dx) - f(x - dx)) / (2 * dx[i])
+    return J
+
+
+def run_cli(*args):
+    """Run ``selfcal ARGS`` in-process; returns the exit code, stdout and stderr."""
+    from selfcal.cli import cli
+
+    result = CliRunner().invoke(cli, [str(a) for a in args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+def write_pose_csv(path, poses, convention, names=None, degrees=True):
+    """Write poses ``(S, 4, 4)`` as a CSV pose file (with an ``image`` column when ``names`` are given)."""
+    columns = csv_columns(convention)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow((["image"] if names else []) + columns)
+        for i, T in enumerate(poses):
+            writer.writerow(([names[i]] if names else []) + transform_to_pose(T, convention, degrees=degrees))
