@@ -18,16 +18,21 @@ import time
 import cv2
 import numpy as np
 
-from selfcal.solvers.batched import inputs_from_arrays, noisy_batch, solve_linear_batch, solve_sun2017_batch
-from selfcal.lab.vs_opencv import board_world
-from selfcal.lab.series import VS_OPENCV_NOISE, _sessions
-from selfcal.session import Session
+from selfcal.lab.vs_opencv import VS_OPENCV_NOISE, VS_OPENCV_TOLERANCES, board_world
+from selfcal.motions import MotionPlan
+from selfcal.session import Session, Station
 from selfcal.sim.paper import paper_world
-from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.refine import solve_refined
-from selfcal.solvers.sun2017 import solve_sun2017
+from selfcal.sim.world import noisy_observations
+from selfcal.solvers import METHODS
+from selfcal.solvers.options import Options, RefineOptions
+from selfcal.solvers.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
 
-TOLERANCES = {"orientation_tol_deg": 0.1, "position_tol_mm": 0.5}
+LINEAR = Options(tolerances=VS_OPENCV_TOLERANCES)
+
+
+def method_alone(name: str, session: Session, options: Options) -> None:
+    """One method as ``calibrate`` runs it, without the residuals, plan warnings and verdict around it."""
+    METHODS[name](session, MotionPlan.of(session, options.tolerances), options)
 
 
 def median_ms(function, repeat):
@@ -40,8 +45,6 @@ def median_ms(function, repeat):
 
 
 def subset(session: Session, points) -> Session:
-    from selfcal.session import Station
-
     return Session(tuple(Station(s.name, s.T_base_flange, s.points_px[list(points)]) for s in session.stations),
                    session.reference, session.length_unit, session.image_size)
 
@@ -59,17 +62,16 @@ def main():
     print("|---|---|---|---|---|---|---|---|")
     image_noise, position_noise, rotation_noise = VS_OPENCV_NOISE
     for stations in (6, 10, 20, 30):
-        world, _, object_points = board_world(stations)
-        points, poses = noisy_batch(world, 1, np.random.default_rng(0), image_noise_px=image_noise,
-                                    motion_noise_mm=position_noise, rotation_noise_deg=rotation_noise)
-        session = _sessions(world, points, poses)[0]
+        world, object_points = board_world(stations)
+        points, poses = noisy_observations(world, 1, np.random.default_rng(0), image_noise_px=image_noise,
+                                           motion_noise_mm=position_noise, rotation_noise_deg=rotation_noise)
+        session = world.session_of(points[0], poses[0])
         two = subset(session, (0, 53))
-        cells = [median_ms(lambda: solve_sun2017(two, **TOLERANCES), args.repeat),
-                 median_ms(lambda: solve_linear(two, **TOLERANCES), args.repeat),
-                 median_ms(lambda: solve_refined(two, skew="free", pixel_noise_px=image_noise, **TOLERANCES),
-                           args.repeat),
-                 median_ms(lambda: solve_refined(session, skew="free", pixel_noise_px=image_noise, **TOLERANCES),
-                           max(3, args.repeat // 4))]
+        refined = RefineOptions(skew=True, pixel_noise_px=image_noise, tolerances=VS_OPENCV_TOLERANCES)
+        cells = [median_ms(lambda: method_alone("sun2017", two, LINEAR), args.repeat),
+                 median_ms(lambda: method_alone("linear", two, LINEAR), args.repeat),
+                 median_ms(lambda: method_alone("refined", two, refined), args.repeat),
+                 median_ms(lambda: method_alone("refined", session, refined), max(3, args.repeat // 4))]
         image_points = [c.astype(np.float32).reshape(-1, 1, 2) for c in points[0]]
         board_points = [object_points.astype(np.float32).reshape(-1, 1, 3)] * len(image_points)
 
@@ -92,13 +94,13 @@ def main():
     print()
     world = paper_world()
     batch = 10000
-    points, poses = noisy_batch(world, batch, np.random.default_rng(1), image_noise_px=0.5)
-    inputs = inputs_from_arrays(world.kinds, points, poses)
+    points, poses = noisy_observations(world, batch, np.random.default_rng(1), image_noise_px=0.5)
+    inputs = planned_inputs(world.kinds, points, poses)
     for name, solver, extra in (("sun2017", solve_sun2017_batch, {}),
                                 ("linear", solve_linear_batch, {"image_size": world.image_size})):
         ms = median_ms(lambda: solver(*inputs, **extra), 5)
-        one = _sessions(world, points[:1], poses[:1])[0]
-        single = median_ms(lambda: (solve_sun2017 if name == "sun2017" else solve_linear)(one), args.repeat)
+        one = world.session_of(points[0], poses[0])
+        single = median_ms(lambda: method_alone(name, one, Options()), args.repeat)
         print(f"batched {name}: {batch / (ms / 1000):,.0f} trials per second on the paper's scene "
               f"({batch} trials in {ms:.0f} ms; one session alone {single:.2f} ms)")
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from selfcal.vision.status import TrackStatus
+
 #: Largest image side used for SIFT matching (larger images are downscaled for speed).
 MATCH_SIZE = 1200
 #: The best neighbourhood correlation must reach this, and the runner-up stay below this share of it.
@@ -118,22 +120,22 @@ def appearance_score(reference: np.ndarray, point: np.ndarray, image: np.ndarray
 def _pick_by_appearance(reference, point, image, candidates, allowed, affine, half):
     """Index of the best-correlating allowed candidate and a status."""
     if allowed.size == 0:
-        return -1, "lost"
+        return -1, TrackStatus.LOST
     scores = np.array([appearance_score(reference, point, image, candidates[c], affine, half) for c in allowed])
     order = np.argsort(-scores)
     if scores[order[0]] < MIN_APPEARANCE:
-        return -1, "lost"
+        return -1, TrackStatus.LOST
     if len(order) > 1 and scores[order[1]] > APPEARANCE_RATIO * scores[order[0]]:
-        return -1, "ambiguous"
-    return int(allowed[order[0]]), "ok"
+        return -1, TrackStatus.AMBIGUOUS
+    return int(allowed[order[0]]), TrackStatus.OK
 
 
-def _unique(index: np.ndarray, status: list[str]) -> tuple[np.ndarray, list[str]]:
+def _unique(index: np.ndarray, status: list[TrackStatus]) -> tuple[np.ndarray, list[TrackStatus]]:
     """Two points never share a candidate: a contested candidate goes to neither."""
     taken, counts = np.unique(index[index >= 0], return_counts=True)
     for candidate in taken[counts > 1]:
         for k in np.flatnonzero(index == candidate):
-            index[k], status[k] = -1, "ambiguous"
+            index[k], status[k] = -1, TrackStatus.AMBIGUOUS
     return index, status
 
 
@@ -227,10 +229,10 @@ def homography_affine(H: np.ndarray, point: np.ndarray) -> np.ndarray:
 
 
 def match_translation(matcher: SiftMatcher, model: TranslationModel, image: np.ndarray, points: np.ndarray,
-                      sizes: np.ndarray, candidates: np.ndarray) -> tuple[np.ndarray, list[str]]:
+                      sizes: np.ndarray, candidates: np.ndarray) -> tuple[np.ndarray, list[TrackStatus]]:
     """Assign candidates after a pure translation by appearance among those the model allows."""
     index = np.full(len(points), -1)
-    status = ["lost"] * len(points)
+    status = [TrackStatus.LOST] * len(points)
     for k, p in enumerate(points):
         index[k], status[k] = _pick_by_appearance(matcher.reference_image, p, image, candidates,
                                                   model.allowed(p, candidates), None, int(max(8, 3 * sizes[k])))
@@ -238,11 +240,11 @@ def match_translation(matcher: SiftMatcher, model: TranslationModel, image: np.n
 
 
 def match_rotation(matcher: SiftMatcher, H: np.ndarray, image: np.ndarray, points: np.ndarray, sizes: np.ndarray,
-                   candidates: np.ndarray, gate: float) -> tuple[np.ndarray, list[str]]:
+                   candidates: np.ndarray, gate: float) -> tuple[np.ndarray, list[TrackStatus]]:
     """Assign candidates after a rotation by appearance among those within ``gate`` pixels of ``H p``."""
     predicted = apply_homography(H, points)
     index = np.full(len(points), -1)
-    status = ["lost"] * len(points)
+    status = [TrackStatus.LOST] * len(points)
     for k, p in enumerate(points):
         allowed = np.flatnonzero(np.linalg.norm(candidates - predicted[k], axis=1) <= gate) if len(candidates) \
             else np.zeros(0, int)
@@ -251,7 +253,7 @@ def match_rotation(matcher: SiftMatcher, H: np.ndarray, image: np.ndarray, point
     return _unique(index, status)
 
 
-def assign(candidates: np.ndarray, predicted: np.ndarray, gate: float) -> tuple[np.ndarray, list[str]]:
+def assign(candidates: np.ndarray, predicted: np.ndarray, gate: float) -> tuple[np.ndarray, list[TrackStatus]]:
     """Assign candidates ``(M, 2)`` to predicted positions ``(N, 2)`` (NaN rows: no prediction).
 
     Returns the candidate index per point (-1 where none) and a status per point: ``ok``, ``lost``
@@ -259,10 +261,10 @@ def assign(candidates: np.ndarray, predicted: np.ndarray, gate: float) -> tuple[
     ``unmatched`` (no prediction).
     """
     index = np.full(len(predicted), -1)
-    status = ["lost"] * len(predicted)
+    status = [TrackStatus.LOST] * len(predicted)
     for k, p in enumerate(predicted):
         if not np.all(np.isfinite(p)):
-            status[k] = "unmatched"
+            status[k] = TrackStatus.UNMATCHED
             continue
         if len(candidates) == 0:
             continue
@@ -271,7 +273,7 @@ def assign(candidates: np.ndarray, predicted: np.ndarray, gate: float) -> tuple[
         if distance[order[0]] > gate:
             continue
         if len(order) > 1 and distance[order[1]] <= gate and distance[order[1]] < 2 * max(distance[order[0]], 0.5):
-            status[k] = "ambiguous"
+            status[k] = TrackStatus.AMBIGUOUS
             continue
-        index[k], status[k] = order[0], "ok"
+        index[k], status[k] = order[0], TrackStatus.OK
     return _unique(index, status)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from selfcal.vision.status import TrackStatus
+
 #: Lowest normalised cross-correlation accepted as a match.
 MIN_CORRELATION = 0.8
 #: A second peak this close to the best one (in correlation) makes the match ambiguous.
@@ -44,8 +46,8 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
     position : numpy.ndarray or None
     score : float
         The correlation at the peak.
-    status : str
-        ``"ok"``, ``"lost"`` (no peak above :data:`MIN_CORRELATION`) or ``"ambiguous"``.
+    status : TrackStatus
+        ``ok``, ``lost`` (no peak above :data:`MIN_CORRELATION`) or ``ambiguous``.
     """
     half = patch.shape[0] // 2
     template = patch
@@ -60,7 +62,7 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
     window = cv2.getRectSubPix(image.astype(np.float32), (size, size), tuple(map(float, predicted)))
     score = cv2.matchTemplate(window, template, cv2.TM_CCOEFF_NORMED)
     if not np.all(np.isfinite(score)):
-        return None, 0.0, "lost"
+        return None, 0.0, TrackStatus.LOST
     if line is not None:
         ys, xs = np.mgrid[0:score.shape[0], 0:score.shape[1]]
         u = predicted[0] + xs - search
@@ -70,11 +72,11 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
     y, x = np.unravel_index(int(np.argmax(score)), score.shape)
     best = float(score[y, x])
     if best < MIN_CORRELATION:
-        return None, best, "lost"
+        return None, best, TrackStatus.LOST
     masked = score.copy()
     masked[max(0, y - 4):y + 5, max(0, x - 4):x + 5] = -1
     if masked.max() > AMBIGUITY_RATIO * best:
-        return None, best, "ambiguous"
+        return None, best, TrackStatus.AMBIGUOUS
     dx = dy = 0.0
     if 0 < x < score.shape[1] - 1:
         a, b, c = score[y, x - 1], score[y, x], score[y, x + 1]
@@ -83,4 +85,4 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
         a, b, c = score[y - 1, x], score[y, x], score[y + 1, x]
         dy = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) < 0 else 0.0
     position = np.asarray(predicted, float) + np.array([x + dx - search, y + dy - search])
-    return position, best, "ok"
+    return position, best, TrackStatus.OK

@@ -1,0 +1,94 @@
+"""Board corners as the points: corners by id in every image, the chessboard's numbering checked against
+the robot's motion. The board's geometry is never used, only the identity of its corners."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from selfcal.errors import InputError, SelfcalError
+from selfcal.solvers.options import Prior
+from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards
+from selfcal.vision.status import TrackStatus
+from selfcal.vision.tracking import PointsSpec, Tracks, build_session, farthest_point_sampling, rough_prediction
+
+#: Rounds of renumbering a chessboard against the rough calibration's prediction.
+NUMBERING_ROUNDS = 3
+#: A pixel seed picks the board corner within this distance.
+SEED_RADIUS_PX = 20
+
+
+def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int, board, length_unit: str,
+                               size: tuple[int, int], pixel_noise_px: float, prior: Prior | None,
+                               notes: list[str]) -> np.ndarray:
+    """Renumber each image's chessboard to fit the robot's motion: the numbering nearest the corners'
+    prediction through a rough calibration of all corners (until no image changes)."""
+    orders = chessboard_orders(board.cols, board.rows)
+    names = [str(s) for s in range(len(corners))]
+    for _ in range(NUMBERING_ROUNDS):
+        session = build_session(corners, poses, names, names, ref, length_unit, size, names[:0], Path("."))
+        try:
+            _, predicted = rough_prediction(session, poses, pixel_noise_px, prior)
+        except SelfcalError as error:
+            notes.append(f"the chessboard numbering could not be checked against the robot's motion ({error}); "
+                         "it relies on the camera rolling less than 90 degrees between images")
+            return corners
+        changed = False
+        for s in range(len(corners)):
+            if s == ref or not np.all(np.isfinite(corners[s])):
+                continue
+            cost = [np.nanmedian(np.linalg.norm(corners[s][o] - predicted[s], axis=1)) for o in orders]
+            best = int(np.argmin(cost))
+            if best:
+                corners[s] = corners[s][orders[best]]
+                changed = True
+        if not changed:
+            break
+    return corners
+
+
+def _chosen_ids(corners_ref: np.ndarray, spec: PointsSpec, board, reference_name: str) -> list[int]:
+    seen_ref = np.all(np.isfinite(corners_ref), axis=1)
+    if spec.kind == "all":
+        return list(np.flatnonzero(seen_ref))
+    if spec.kind == "auto":
+        candidates = np.flatnonzero(seen_ref)
+        return list(candidates[farthest_point_sampling(corners_ref[candidates], spec.count)])
+    if spec.kind == "ids":
+        for i in spec.ids:
+            if not 0 <= i < board.n_corners:
+                raise InputError(f"--points: corner id {i} does not exist (the board has ids 0-{board.n_corners - 1})")
+            if not seen_ref[i]:
+                raise InputError(f"{reference_name} (the reference image): corner {i} is not found")
+        return list(spec.ids)
+    visible = np.flatnonzero(seen_ref)
+    ids = []
+    for u, v in spec.seeds:
+        d = np.linalg.norm(corners_ref[visible] - [u, v], axis=1)
+        if d.min() > SEED_RADIUS_PX:
+            raise InputError(f"{reference_name}: no board corner within {SEED_RADIUS_PX} px of the seed ({u:g}, {v:g})")
+        ids.append(int(visible[np.argmin(d)]))
+    return ids
+
+
+def track_board(detector: BoardDetector, gray: list[np.ndarray], ref: int, spec: PointsSpec, images: list[Path],
+                poses: np.ndarray, length_unit: str, pixel_noise_px: float, prior: Prior | None) -> Tracks:
+    """The chosen board corners in every image, by id."""
+    board = detector.board
+    corners = np.array([detector.detect(image) for image in gray])
+    notes = [f"image {images[s].name}: the board was not found" for s in range(len(gray))
+             if not np.isfinite(corners[s]).any()]
+    if board.kind == "chessboard":
+        corners = orient_chessboards(corners, ref, board.cols, board.rows)
+        corners = check_chessboard_numbering(corners, poses, ref, board, length_unit, gray[0].shape[::-1],
+                                             pixel_noise_px, prior, notes)
+    if not np.all(np.isfinite(corners[ref]), axis=1).any():
+        raise InputError(f"{images[ref].name} (the reference image): the board was not found")
+    ids = _chosen_ids(corners[ref], spec, board, images[ref].name)
+    observed = corners[:, ids]
+    status = [tuple(TrackStatus.OK if np.all(np.isfinite(p)) else TrackStatus.LOST for p in station)
+              for station in observed]
+    status[ref] = (TrackStatus.REFERENCE,) * len(ids)
+    return Tracks(observed, tuple(str(i) for i in ids), tuple(notes), tuple(np.zeros((0, 2)) for _ in gray), None,
+                  tuple(status))
