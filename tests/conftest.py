@@ -1,19 +1,19 @@
-"""Shared fixtures. Tests that read ../shared/data skip when the folder is absent."""
+"""Shared fixtures. Tests that read ../shared/data skip when the folder is absent; tests that read or draw
+images (marked ``needs_cv2``; the modules of tests/vision, tests/lab and tests/sim/test_render.py as a
+whole) skip where OpenCV is not installed."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import pytest
 
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
-DATA_DIR = Path(os.environ.get("SELFCAL_DATA", PROJECT_ROOT.parent / "shared" / "data"))
+from helpers import HAS_CV2
 
 
-@pytest.fixture
-def data_dir() -> Path:
-    """The shared real and rendered data sets; the test is skipped when they are absent."""
-    if not DATA_DIR.is_dir():
-        pytest.skip(f"shared data not found at {DATA_DIR}")
-    return DATA_DIR
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``needs_cv2`` are skipped, saying why, where OpenCV is not installed."""
+    if HAS_CV2:
+        return
+    skip = pytest.mark.skip(reason="OpenCV is not installed (pip install opencv-python-headless)")
+    for item in items:
+        if "needs_cv2" in item.keywords:
+            item.add_marker(skip)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import csv
+import importlib.util
+import os
+from pathlib import Path
 
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
@@ -15,6 +18,11 @@ from selfcal.session import Session, Station
 from selfcal.sim.world import World, random_world
 from selfcal.solvers import METHODS
 from selfcal.solvers.options import Method, options_for
+
+#: The shared real and rendered data sets (../shared/data, or $SELFCAL_DATA).
+DATA_DIR = Path(os.environ.get("SELFCAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+#: Whether OpenCV is installed (tests marked ``needs_cv2`` skip without it).
+HAS_CV2 = importlib.util.find_spec("cv2") is not None
 
 #: Every pose convention, with Euler sequences of both kinds and the vendor aliases.
 ALL_CONVENTIONS = ["matrix", "xyz_quat_wxyz", "xyz_quat_xyzw", "xyz_rotvec", "xyz_euler_xyz",

@@ -33,7 +33,7 @@ class Intrinsics:
     def from_K(cls, K: np.ndarray) -> Intrinsics:
         """Read the five parameters from an upper-triangular 3x3 ``K`` with ``K[2, 2] = 1``."""
         K = np.asarray(K, dtype=float)
-        return cls(fu=K[0, 0], fv=K[1, 1], skew=K[0, 1], u0=K[0, 2], v0=K[1, 2])
+        return cls(fu=float(K[0, 0]), fv=float(K[1, 1]), skew=float(K[0, 1]), u0=float(K[0, 2]), v0=float(K[1, 2]))
 
     def as_dict(self) -> dict[str, float]:
         """The parameters by name, as plain floats."""

@@ -95,6 +95,7 @@ def test_depth_offset_moves_p1(tmp_path):
     assert abs(json.loads(out)["intrinsics"]["u0"] - 400.0) > 1.0
 
 
+@pytest.mark.needs_cv2
 def test_demo_recovers_the_paper_scene_exactly():
     code, out, err = run_process("demo")
     assert code == 0, err
@@ -115,6 +116,7 @@ def test_demo_recovers_the_paper_scene_exactly():
     assert "verdict good" in part2
 
 
+@pytest.mark.needs_cv2
 def test_demo_keeps_files_with_out(tmp_path):
     code, out, _ = run("demo", "--out", tmp_path / "kept", "--image-noise", 0.2)
     assert code == 0

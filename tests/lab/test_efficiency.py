@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
+pytestmark = pytest.mark.needs_cv2
+
 from selfcal.lab.montecarlo import simulate_trials, world_bound
 from selfcal.sim.scenes import scene_world
 

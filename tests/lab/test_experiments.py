@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
+pytestmark = pytest.mark.needs_cv2
+
 from selfcal.cli import cli
 from selfcal.lab.series import CSV_COLUMNS, PARAMETERS, SERIES, statistics
 from selfcal.sim.paper import paper_world

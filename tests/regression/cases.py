@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -22,7 +21,9 @@ from selfcal.cli import cli
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "golden.json"
-DATA_DIR = Path(os.environ.get("SELFCAL_DATA", HERE.parents[1].parent / "shared" / "data"))
+sys.path.insert(0, str(HERE.parent))  # tests/, for helpers when run as a script
+
+from helpers import DATA_DIR  # noqa: E402
 
 #: (case name, scene, simulate options, solve options)
 SOLVE_CASES = [
@@ -168,15 +169,17 @@ def experiment_cases(folder: Path) -> dict:
     return out
 
 
-def compute(*, shared: bool = True) -> dict:
+def compute(*, shared: bool = True, images: bool = True) -> dict:
+    """Every case; ``images`` (extract, experiments) needs OpenCV, ``shared`` also ../shared/data."""
     with tempfile.TemporaryDirectory(prefix="selfcal-regression-") as scratch:
         folder = Path(scratch)
         results = {}
         results.update(solve_cases(folder))
         results.update(random_world_cases(folder))
-        results.update(extract_cases(folder))
-        results.update(experiment_cases(folder))
-        if shared:
+        if images:
+            results.update(extract_cases(folder))
+            results.update(experiment_cases(folder))
+        if images and shared:
             results.update(shared_data_cases(folder))
         return results
 

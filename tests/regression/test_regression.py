@@ -14,6 +14,7 @@ import math
 import pytest
 
 from cases import DATA_DIR, GOLDEN, compute
+from helpers import HAS_CV2
 
 RELATIVE = 1e-9
 #: Absolute floor for values that are round-off around zero (skew of a skew-free fit, zero distortion).
@@ -66,7 +67,7 @@ def differences(expected, actual, where="", *, relative=RELATIVE, absolute=ABSOL
 
 @pytest.fixture(scope="module")
 def results():
-    return compute(shared=DATA_DIR.is_dir())
+    return compute(shared=DATA_DIR.is_dir(), images=HAS_CV2)
 
 
 GOLDEN_CASES = json.loads(GOLDEN.read_text())
@@ -75,7 +76,7 @@ GOLDEN_CASES = json.loads(GOLDEN.read_text())
 @pytest.mark.parametrize("case", sorted(GOLDEN_CASES))
 def test_results_are_unchanged(results, case):
     if case not in results:
-        pytest.skip(f"case {case} needs ../shared/data ({DATA_DIR})")
+        pytest.skip(f"case {case} needs OpenCV and ../shared/data ({DATA_DIR})")
     loose = {"relative": LOOSE_RELATIVE, "unpinned": UNPINNED_KEYS} if case in LOOSE_CASES else {}
     assert differences(GOLDEN_CASES[case], results[case], case, **loose) == []
 

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
+pytestmark = pytest.mark.needs_cv2
+
 from selfcal.vision.points import CircleDetector, CrossDetector, ring_centre
 from selfcal.sim.render import Renderer, background_card, board_card, project_world_points, sticker_cards
 from selfcal.sim.scenes import rich_world

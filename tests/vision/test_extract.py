@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+
+cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
+pytestmark = pytest.mark.needs_cv2
 
 from helpers import run_cli as run, write_pose_csv
 from selfcal.errors import InputError

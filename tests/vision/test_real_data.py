@@ -15,6 +15,9 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
+cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
+pytestmark = pytest.mark.needs_cv2
+
 from selfcal.lab.opencv_board import calibrate_with_board
 from selfcal.camera import undistort_pixels
 from selfcal.cli import cli
@@ -26,7 +29,7 @@ from selfcal.session import Session, Station
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
 
-from conftest import DATA_DIR
+from helpers import DATA_DIR
 
 
 def hand_eye_error(calibration, T_reference):

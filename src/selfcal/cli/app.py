@@ -17,6 +17,9 @@ INPUT_ERROR_EXIT = 2
 FAILED_VERDICT_EXIT = 1
 INTERNAL_ERROR_EXIT = 3
 
+#: The optional libraries some commands import when they run, and the package that brings each.
+OPTIONAL_LIBRARIES = {"cv2": "OpenCV (opencv-python-headless)", "matplotlib": "matplotlib", "tqdm": "tqdm"}
+
 
 class CommandError(click.ClickException):
     """A one-line error for the user, exit code 2."""
@@ -33,6 +36,12 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except SelfcalError as error:
             raise CommandError(str(error)) from None
+        except ModuleNotFoundError as error:
+            if error.name not in OPTIONAL_LIBRARIES:
+                raise
+            raise CommandError(f"'selfcal {ctx.invoked_subcommand}' needs {OPTIONAL_LIBRARIES[error.name]}, which is "
+                               "not installed; install it (pip install 'selfcal' brings it) or use a command that "
+                               "reads no images") from None
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -1,0 +1,19 @@
+"""The public front door: its doctested examples run, and it names the library's main types."""
+
+from __future__ import annotations
+
+import doctest
+
+import selfcal
+
+
+def test_the_examples_of_the_front_door_run():
+    failures, tried = doctest.testmod(selfcal, optionflags=doctest.ELLIPSIS)
+    assert tried >= 8 and failures == 0
+
+
+def test_the_front_door_exports_what_a_user_needs():
+    for name in ("load_session", "calibrate", "Calibration", "Session", "Station", "Intrinsics", "RefineOptions",
+                 "InputError", "DegenerateError", "SelfcalError", "result_to_dict"):
+        assert hasattr(selfcal, name), name
+    assert set(selfcal.__all__) <= set(dir(selfcal))
