@@ -56,10 +56,10 @@ def errors_template(world, renderer, blur, noise, rng, wall):
 
 def _affine(world, k, station):
     """The true local linear map of a patch around point k, reference to station."""
-    T0 = world.T_base_flange[0] @ world.T_flange_camera
+    T_base_camera_ref = world.T_base_flange[0] @ world.T_flange_camera
     point = world.points_base[k]
-    step = (np.linalg.inv(T0) @ np.append(point, 1))[2] / world.K[0, 0]
-    offsets = np.array([point, point + step * T0[:3, 0], point + step * T0[:3, 1]])
+    step = (np.linalg.inv(T_base_camera_ref) @ np.append(point, 1))[2] / world.K[0, 0]
+    offsets = np.array([point, point + step * T_base_camera_ref[:3, 0], point + step * T_base_camera_ref[:3, 1]])
     ref = project_world_points(world, offsets)[0]
     there = project_world_points(world, offsets)[station]
     return np.column_stack([there[1] - there[0], there[2] - there[0]]) @ np.linalg.inv(

@@ -38,7 +38,6 @@ def test_the_local_affine_map_warps_the_patch():
     patch = extract_patch(image, point, 20)
     turn = cv2.getRotationMatrix2D(tuple(point), 25.0, 1.0)
     rotated = cv2.warpAffine(image, turn, image.shape[::-1], flags=cv2.INTER_CUBIC)
-    without, *_ = match_template(rotated, patch, point, None, search=6)
     affine = turn[:, :2]
     position, _, status = match_template(rotated, patch, point, affine, search=6)
     assert status == TrackStatus.OK and np.allclose(position, point, atol=0.3)

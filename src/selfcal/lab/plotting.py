@@ -1,6 +1,6 @@
 """Figures of the experiments, in the manner of the paper's Fig. 3-5, with the Cramér-Rao bound drawn.
 
-Only this module (and the CLI) import matplotlib.
+Only this module imports matplotlib; :mod:`selfcal.lab.run` draws with it, and nothing outside the lab loads it.
 """
 
 from __future__ import annotations

@@ -14,8 +14,6 @@ import numpy as np
 from selfcal.errors import InputError
 from selfcal.vision.points import CrossDetector
 
-_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
-
 
 @dataclass(frozen=True)
 class BoardSpec:
