@@ -11,7 +11,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from selfcal.errors import InputError
+from selfcal.errors import parse_choice
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,7 @@ class DistortionModel(StrEnum):
     @classmethod
     def parse(cls, value: str) -> DistortionModel:
         """The model named ``value``; an :class:`InputError` naming the choices otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise InputError(f"unknown distortion model {value!r}; use one of {', '.join(DISTORTION_MODELS)}") from None
+        return parse_choice(cls, value, "distortion model")
 
 
 #: Lens distortion models and their coefficients, in OpenCV's order (``distCoeffs = [k1, k2, p1, p2]``).
@@ -147,6 +144,13 @@ def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_
     return pixels
 
 
+def _radial(xy: np.ndarray, k1: float, k2: float):
+    """``x, y, r^2`` and the radial factor ``1 + k1 r^2 + k2 r^4`` of normalised coordinates ``(..., 2)``."""
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    return x, y, r2, 1.0 + k1 * r2 + k2 * r2 * r2
+
+
 def distort_normalized(xy: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
     """Apply OpenCV's radial-tangential model to normalised image coordinates ``(..., 2)``.
 
@@ -155,9 +159,7 @@ def distort_normalized(xy: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
     and ``p2`` exchanged.
     """
     k1, k2, p1, p2 = coefficients
-    x, y = xy[..., 0], xy[..., 1]
-    r2 = x * x + y * y
-    radial = 1.0 + k1 * r2 + k2 * r2 * r2
+    x, y, r2, radial = _radial(xy, k1, k2)
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     return np.stack([xd, yd], axis=-1)
@@ -181,9 +183,7 @@ def normalized_to_pixels(K: np.ndarray, xy: np.ndarray) -> np.ndarray:
 def distortion_jacobian(xy: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
     """``d(x_d, y_d) / d(x, y)`` of :func:`distort_normalized`, shape ``(..., 2, 2)``."""
     k1, k2, p1, p2 = coefficients
-    x, y = xy[..., 0], xy[..., 1]
-    r2 = x * x + y * y
-    radial = 1.0 + k1 * r2 + k2 * r2 * r2
+    x, y, r2, radial = _radial(xy, k1, k2)
     dr = k1 + 2.0 * k2 * r2
     J = np.empty(xy.shape[:-1] + (2, 2))
     J[..., 0, 0] = radial + 2 * x * x * dr + 2 * p1 * y + 6 * p2 * x

@@ -1,8 +1,13 @@
-"""Exceptions that the command line turns into one-line messages and exit codes.
+"""Exceptions that the command line turns into one-line messages and exit codes, and the one check of a
+named choice.
 
 Every message is meant to be read by a person on its own: it names the file, station and field that are
 wrong and says what to do about it.
 """
+
+from __future__ import annotations
+
+from enum import StrEnum
 
 
 class SelfcalError(Exception):
@@ -15,3 +20,11 @@ class InputError(SelfcalError, ValueError):
 
 class DegenerateError(SelfcalError):
     """The motions or points cannot determine the calibration (the problem is singular)."""
+
+
+def parse_choice(choices: type[StrEnum], value, what: str):
+    """The member of ``choices`` named ``value``; an :class:`InputError` listing the choices otherwise."""
+    try:
+        return choices(value)
+    except ValueError:
+        raise InputError(f"unknown {what} {value!r}; use one of {', '.join(m.value for m in choices)}") from None

@@ -10,10 +10,8 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from click.testing import CliRunner
 
 from helpers import run_cli as run
-from selfcal.cli import cli
 from selfcal.sim.truth_file import load_truth
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from selfcal.errors import InputError
 from helpers import ALL_CONVENTIONS
-from selfcal.geometry import (VENDOR_ALIASES, invert_transform, parse_pose_convention, pose_to_transform,
-                              rotation_angle_deg, transform_to_pose)
+from selfcal.errors import InputError
+from selfcal.geometry import invert_transform, parse_pose_convention, pose_to_transform, rotation_angle_deg, transform_to_pose
+
 
 def Rx(a):
     c, s = np.cos(a), np.sin(a)

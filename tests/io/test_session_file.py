@@ -13,7 +13,7 @@ from selfcal.errors import InputError
 from selfcal.io.session_file import load_session, session_from_dict, write_session
 from selfcal.sim.world import random_world
 
-from helpers import ALL_CONVENTIONS, solve
+from helpers import ALL_CONVENTIONS
 
 
 def make_session(seed=0, **kwargs):

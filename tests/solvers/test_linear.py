@@ -9,7 +9,7 @@ from selfcal.errors import DegenerateError
 from selfcal.session import Session, Station
 from selfcal.sim.world import random_world
 
-from helpers import assert_exact, draw_world_and_session, drop_points, relative_errors, solve
+from helpers import assert_exact, draw_world_and_session, relative_errors, solve
 
 
 @pytest.mark.parametrize("seed", range(40))

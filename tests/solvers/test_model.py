@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from helpers import central_differences, fisher_by_finite_differences
 from selfcal.camera import Distortion
 from selfcal.sim.paper import paper_world
-from selfcal.sim.world import World, random_world
+from selfcal.sim.world import random_world
 from selfcal.geometry import exp_so3, left_jacobian
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.uncertainty import cramer_rao_bound

@@ -13,7 +13,7 @@ from selfcal.session import Session, Station
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World, random_world
 
-from helpers import ALL_CONVENTIONS, assert_exact, relative_errors, solve
+from helpers import ALL_CONVENTIONS, assert_exact, solve
 
 
 @pytest.mark.parametrize("seed", range(60))

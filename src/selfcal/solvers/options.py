@@ -13,19 +13,12 @@ from enum import StrEnum
 import numpy as np
 
 from selfcal.camera import DistortionModel
-from selfcal.errors import InputError
+from selfcal.errors import InputError, parse_choice
 from selfcal.motions import Tolerances
 from selfcal.solvers.verdict import Thresholds
 
 #: Default expected image noise (px) used to weigh residuals and to judge them.
 PIXEL_NOISE_PX = 0.5
-
-
-def _parse(enum: type[StrEnum], value, what: str):
-    try:
-        return enum(value)
-    except ValueError:
-        raise InputError(f"unknown {what} {value!r}; use one of {', '.join(m.value for m in enum)}") from None
 
 
 class Method(StrEnum):
@@ -37,7 +30,7 @@ class Method(StrEnum):
 
     @classmethod
     def parse(cls, value) -> Method:
-        return _parse(cls, value, "method")
+        return parse_choice(cls, value, "method")
 
 
 class Loss(StrEnum):
@@ -50,7 +43,7 @@ class Loss(StrEnum):
 
     @classmethod
     def parse(cls, value) -> Loss:
-        return _parse(cls, value, "loss")
+        return parse_choice(cls, value, "loss")
 
 
 @dataclass(frozen=True)

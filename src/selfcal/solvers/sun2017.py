@@ -18,7 +18,7 @@ import numpy as np
 from selfcal.camera import Intrinsics
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
-from selfcal.motions import Motion, MotionKind, MotionPlan
+from selfcal.motions import Motion, MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.options import Method, Options

@@ -33,8 +33,9 @@ def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
                      borderMode=cv2.BORDER_REPLICATE)
 
 
-def _fit_ellipse_centre(points: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """Centre of the least-squares conic through ``points (K, 2)`` and the RMS algebraic distance (px)."""
+def _conic_fit(points: np.ndarray):
+    """The least-squares conic through ``points (K, 2)`` in normalised coordinates (mean 0, RMS radius 1):
+    its coefficients ``(a, b, c, d, e, f)``, the design matrix, the mean and the scale; None if under-determined."""
     if len(points) < 6:
         return None
     mean = points.mean(axis=0)
@@ -44,15 +45,24 @@ def _fit_ellipse_centre(points: np.ndarray) -> tuple[np.ndarray, float] | None:
     p = (points - mean) / scale
     x, y = p[:, 0], p[:, 1]
     D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    _, _, Vt = np.linalg.svd(D, full_matrices=False)
-    a, b, c, d, e, f = Vt[-1]
+    return np.linalg.svd(D, full_matrices=False)[2][-1], D, mean, scale
+
+
+def _fit_ellipse_centre(points: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Centre of the least-squares conic through ``points (K, 2)`` and the RMS algebraic distance (px)."""
+    fit = _conic_fit(points)
+    if fit is None:
+        return None
+    coefficients, D, mean, scale = fit
+    a, b, c, d, e, f = coefficients
     det = 4 * a * c - b * b
     if det <= 0:  # not an ellipse
         return None
     cx = (b * e - 2 * c * d) / det
     cy = (b * d - 2 * a * e) / det
     # Geometric-ish residual: the radial distance of the points from the fitted ellipse.
-    value = D @ Vt[-1]
+    x, y = D[:, 3], D[:, 4]
+    value = D @ coefficients
     grad = np.sqrt((2 * a * x + b * y + d) ** 2 + (b * x + 2 * c * y + e) ** 2)
     rms = float(np.sqrt(np.mean((value / np.maximum(grad, 1e-12)) ** 2)) * scale)
     return np.array([cx, cy]) * scale + mean, rms
@@ -237,14 +247,10 @@ class CircleDetector:
 
 def _conic(points: np.ndarray) -> np.ndarray | None:
     """The symmetric 3x3 conic through ``points (K, 2)`` in least squares (pixel coordinates)."""
-    if len(points) < 6:
+    fit = _conic_fit(points)
+    if fit is None:
         return None
-    mean = points.mean(axis=0)
-    scale = np.sqrt(((points - mean) ** 2).sum(axis=1).mean())
-    p = (points - mean) / scale
-    x, y = p[:, 0], p[:, 1]
-    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    a, b, c, d, e, f = np.linalg.svd(D, full_matrices=False)[2][-1]
+    (a, b, c, d, e, f), _, mean, scale = fit
     C = np.array([[a, b / 2, d / 2], [b / 2, c, e / 2], [d / 2, e / 2, f]])
     N = np.array([[1 / scale, 0, -mean[0] / scale], [0, 1 / scale, -mean[1] / scale], [0, 0, 1]])
     return N.T @ C @ N
