@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from helpers import ALL_CONVENTIONS
 from selfcal.errors import InputError
-from selfcal.geometry import invert_transform, parse_pose_convention, pose_to_transform, rotation_angle_deg, transform_to_pose
+from selfcal.geometry import (invert_transform, parse_pose_convention, pose_to_transform, rotation_angle_deg,
+                              transform_to_pose)
 
 
 def Rx(a):

@@ -47,7 +47,8 @@ def test_position_tolerance_follows_the_length_unit():
     turned[:3, :3] = Rotation.from_rotvec([0, 12, 0], degrees=True).as_matrix()
     turned[:3, 3] += [0, 3e-5, 0]  # 0.03 mm, in metres
     assert classify_motions(session_of([base, turned], unit="m"))[1].kind == "rotation"
-    assert classify_motions(session_of([base, turned], unit="m"), tolerances=Tolerances(position_mm=0.01))[1].kind == "general"
+    strict = Tolerances(position_mm=0.01)
+    assert classify_motions(session_of([base, turned], unit="m"), tolerances=strict)[1].kind == "general"
 
 
 def test_translation_b_is_the_reversed_flange_displacement_in_the_reference_flange_frame():

@@ -89,7 +89,8 @@ def test_pairing_errors_name_the_files(tmp_path):
 
 def test_visp_pose_files(tmp_path):
     path = tmp_path / "pose.yaml"
-    path.write_text("rows: 6\ncols: 1\ndata:\n  - [0.1]\n  - [-0.2]\n  - [0.3]\n  - [0]\n  - [0]\n  - [1.5707963267948966]\n")
+    path.write_text("rows: 6\ncols: 1\ndata:\n  - [0.1]\n  - [-0.2]\n  - [0.3]\n  - [0]\n  - [0]\n"
+                    "  - [1.5707963267948966]\n")
     T = read_visp_pose(path)
     assert np.allclose(T[:3, 3], [0.1, -0.2, 0.3]) and np.allclose(T[:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
     path.write_text("rows: 3\ncols: 1\ndata:\n  - [0.1]\n  - [0.2]\n  - [0.3]\n")

@@ -72,7 +72,8 @@ def parse_prior(length_unit: str, intrinsics: str | None, mount: str | None,
         return None
     if intrinsics is None or mount is None:
         raise InputError("give both --prior-intrinsics and --prior-mount to start from a prior")
-    return Prior(K=parse_prior_intrinsics(intrinsics), T_flange_camera=parse_prior_mount(mount, length_unit, angle_unit))
+    return Prior(K=parse_prior_intrinsics(intrinsics),
+                 T_flange_camera=parse_prior_mount(mount, length_unit, angle_unit))
 
 
 def tolerance_options(command):

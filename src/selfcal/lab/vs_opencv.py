@@ -53,7 +53,8 @@ def board_world(stations: int, *, seed: int = 5) -> tuple[World, np.ndarray]:
     poses, kinds = [T_base_flange_ref], ["reference"]
     for direction in ([1.0, 0.3, 0.2], [-0.2, 1.0, 0.4], [0.3, -0.4, 1.0]):
         d = np.array(direction) / np.linalg.norm(direction)
-        poses.append(make_transform(T_base_flange_ref[:3, :3], T_base_flange_ref[:3, 3] + T_base_camera[:3, :3] @ d * 40.0))
+        shift = T_base_camera[:3, :3] @ d * 40.0
+        poses.append(make_transform(T_base_flange_ref[:3, :3], T_base_flange_ref[:3, 3] + shift))
         kinds.append("translation")
     for _ in range(stations - 4):
         axis = rng.normal(size=3)
@@ -76,7 +77,8 @@ def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.G
     result = LevelResult(bound=world_bound(world, image_noise_px=image_noise,
                                            robot_noise=(position_noise, np.radians(rotation_noise))))
     selfcal = {"sun2017": {}, "linear": {},
-               "refined": {"skew": True, "pixel_noise_px": image_noise, "robot_noise": (position_noise, rotation_noise)}}
+               "refined": {"skew": True, "pixel_noise_px": image_noise,
+                           "robot_noise": (position_noise, rotation_noise)}}
     chosen = {name: {"tolerances": VS_OPENCV_TOLERANCES, **options} for name, options in selfcal.items()
               if name in methods}
     result.methods.update(run_trials([world], points, poses, methods=chosen))

@@ -1,7 +1,7 @@
 """Calibration methods: the paper's linear method and what goes beyond it.
 
-:func:`calibrate` classifies the motions once, runs a method, then adds what every result gets: reprojection residuals, plan diagnostics
-and a verdict.
+:func:`calibrate` classifies the motions once (a :class:`~selfcal.motions.MotionPlan`), runs a method, then
+adds what every result gets: reprojection residuals, plan diagnostics and a verdict.
 """
 
 from __future__ import annotations

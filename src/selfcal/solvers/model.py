@@ -15,9 +15,9 @@ Unknowns, in this order in the parameter vector ``x``:
   Gaussian prior.
 
 For a point ``P`` seen at station ``j``:
-``p_flange = R_flange_base_j (P - t_base_flange_j)``, ``p_camera = R_flange_camera^T (p_flange -
-t_flange_camera)``, ``(x, y) = p_camera[:2] / p_camera[2]``, distortion (OpenCV's model), ``u = fu x_d + skew y_d + u0``,
-``v = fv y_d + v0``. Residuals are (predicted - observed) / ``pixel_noise``, then the pose priors
+``p_flange = R_flange_base_j (P - t_base_flange_j)``,
+``p_camera = R_flange_camera^T (p_flange - t_flange_camera)``, ``(x, y) = p_camera[:2] / p_camera[2]``,
+distortion (OpenCV's model), ``u = fu x_d + skew y_d + u0``, ``v = fv y_d + v0``. Residuals are (predicted - observed) / ``pixel_noise``, then the pose priors
 ``delta / sigma``.
 """
 
@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.camera import Distortion, DistortionModel, distort_normalized, distortion_jacobian, normalized_to_pixels
+from selfcal.camera import (COEFFICIENT_NAMES, Distortion, DistortionModel, distort_normalized, distortion_jacobian,
+                            normalized_to_pixels)
 from selfcal.geometry import exp_so3, left_jacobian, make_transform, skew_matrix
 
 
@@ -147,13 +148,10 @@ class ReprojectionModel:
                                     self.spec.distortion)
 
     def distortion_vector(self, x: np.ndarray) -> np.ndarray:
+        """OpenCV's ``[k1, k2, p1, p2]`` at ``x`` (0 for the coefficients the model fixes)."""
         vector = np.zeros(4)
-        vector[list(self._distortion_index)] = x[self.s_distortion]
+        vector[[COEFFICIENT_NAMES.index(n) for n in self.spec.distortion_names]] = x[self.s_distortion]
         return vector
-
-    @property
-    def _distortion_index(self) -> tuple[int, ...]:
-        return tuple(("k1", "k2", "p1", "p2").index(n) for n in self.spec.distortion_names)
 
     def T_flange_camera(self, x: np.ndarray) -> np.ndarray:
         return make_transform(self.R_flange_camera0 @ exp_so3(x[self.s_rotation]), x[self.s_translation])
