@@ -115,7 +115,7 @@ def distortion_vector(distortion: Distortion | dict[str, float] | None) -> np.nd
 
 
 def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_base: np.ndarray,
-            points_base: np.ndarray) -> np.ndarray:
+            points_base: np.ndarray, *, behind: str = "nan") -> np.ndarray:
     """Pixels of base-frame points seen by cameras at ``T_camera_base``: the one projection of selfcal.
 
     ``p_camera = T_camera_base @ p_base``, ``(x, y) = p_camera[:2] / z``, OpenCV's distortion, then ``K``.
@@ -127,11 +127,13 @@ def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_
     distortion : Distortion or numpy.ndarray of shape (4,) or None
     T_camera_base : numpy.ndarray, shape (..., 4, 4)
     points_base : numpy.ndarray, shape (N, 3)
+    behind : {"nan", "project"}
+        What a point on or behind a camera's image plane gives: NaN (it cannot be seen), or the pixel the
+        formula gives all the same (a residual that tells how wrong a calibration is).
 
     Returns
     -------
     numpy.ndarray, shape (..., N, 2)
-        NaN for points on or behind a camera's image plane.
     """
     coefficients = np.zeros(4) if distortion is None else distortion_vector(distortion) \
         if isinstance(distortion, Distortion) else np.asarray(distortion, dtype=float)
@@ -140,7 +142,8 @@ def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_
     with np.errstate(invalid="ignore", divide="ignore"):
         xy = p[..., :2] / p[..., 2:3]
     pixels = normalized_to_pixels(K, distort_normalized(xy, coefficients))
-    pixels[~(p[..., 2] > 0)] = np.nan
+    if behind == "nan":
+        pixels[~(p[..., 2] > 0)] = np.nan
     return pixels
 
 

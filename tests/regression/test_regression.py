@@ -1,9 +1,11 @@
-"""Results pinned before the architecture change: every printed or written number stays within 1e-9.
+"""Results pinned: every number ``solve``, ``extract`` and ``experiment`` print or write stays within 1e-9.
 
-``golden.json`` was written by ``cases.py`` from the code before the reorganisation into core, vision, lab
-and cli; the cases drive the command line (solve, extract, experiment) on simulated worlds, rendered images
-and, when present, ../shared/data. A difference here is a change of behaviour: find it, or, when it is
-intended, rewrite the golden file and say why in the commit.
+``golden.json`` is written by ``cases.py``; the cases drive the command line on simulated worlds, rendered
+images and, when present, ../shared/data. It was first written before the reorganisation into core, vision,
+lab and cli (which kept every result), then again when ``refined`` moved to one block Levenberg-Marquardt
+for every loss (estimates moved by at most 3e-6 of their standard errors; see docs/benchmarks.md). A
+difference here is a change of behaviour: find it, or, when it is intended, rewrite the golden file and
+say why in the commit.
 """
 
 from __future__ import annotations
@@ -20,13 +22,12 @@ RELATIVE = 1e-9
 #: Absolute floor for values that are round-off around zero (skew of a skew-free fit, zero distortion).
 ABSOLUTE = 1e-9
 
-#: Cases whose numbers come out of scipy's trust-region fit with a robust loss (``--loss huber|cauchy``, and
-#: extract's Huber rough calibrations that place the template tracker's search windows), or are statistics
-#: over hundreds of refinements of the paper's two-point scene. Those fits stop when the cost changes by
-#: less than 1e-12 relative (``ftol``), which fixes the parameters only to about its square root: a change
-#: of the last bit of the start (any reordering of a sum) moves them by up to 1e-6 relative and changes
-#: the iteration count, while every closed-form and Levenberg-Marquardt result stays within 1e-9.
-#: Measured when the architecture changed: at most 2e-5 relative for these cases.
+#: Cases whose numbers pass through many robust fits (``--loss huber|cauchy``, and extract's Huber rough
+#: calibrations that place the template tracker's search windows) or are statistics over hundreds of
+#: refinements of the paper's ill-conditioned two-point scene. A fit stops when the cost changes by less
+#: than ``ftol`` relative, which fixes the parameters only to about its square root: a change of the last
+#: bit of the start (any reordering of a sum) moves them by up to 1e-6 relative and changes the iteration
+#: count. Measured when the architecture changed (scipy's trust-region solver then): at most 2e-5 relative.
 LOOSE_CASES = {"rich-refined-huber", "rich-refined-cauchy", "extract-template", "experiment-image-noise",
                "experiment-vs-opencv"}
 LOOSE_RELATIVE = 1e-4

@@ -71,6 +71,54 @@ class ModelSpec:
 
 
 @dataclass(frozen=True)
+class JacobianBlocks:
+    """The Jacobian of the whitened residuals by blocks (:meth:`ReprojectionModel.jacobian_blocks`).
+
+    Attributes
+    ----------
+    calibration : numpy.ndarray, shape (M, 2, n_calibration)
+        Each observation's two pixel rows with respect to the calibration parameters.
+    point : numpy.ndarray, shape (M, 2, 3)
+        ... with respect to its point.
+    pose : numpy.ndarray or None, shape (M, 2, 6)
+        ... with respect to its station's pose correction (with robot noise).
+    prior : numpy.ndarray or None, shape (6,)
+        The diagonal of the pose priors' rows (the same for every station).
+    """
+
+    calibration: np.ndarray
+    point: np.ndarray
+    pose: np.ndarray | None
+    prior: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class NormalBlocks:
+    """``J^T W J`` and ``J^T W r`` by blocks: the camera side ``c`` (calibration, then pose corrections) and
+    the points ``p``, each point coupled to the camera side only.
+
+    Attributes
+    ----------
+    U : numpy.ndarray, shape (C, C)
+    W : numpy.ndarray, shape (N, C, 3)
+        Each point's coupling block.
+    V : numpy.ndarray, shape (N, 3, 3)
+        Each point's own block.
+    g_camera : numpy.ndarray, shape (C,)
+    g_point : numpy.ndarray, shape (N, 3)
+    n_calibration : int
+        The first ``n_calibration`` camera-side parameters are the calibration.
+    """
+
+    U: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    g_camera: np.ndarray
+    g_point: np.ndarray
+    n_calibration: int
+
+
+@dataclass(frozen=True)
 class Observations:
     """Image observations for the model.
 
@@ -164,6 +212,10 @@ class ReprojectionModel:
             return np.zeros((self.n_stations, 6))
         return x[self.s_poses].reshape(-1, 6)
 
+    def camera_side(self) -> np.ndarray:
+        """Indices into ``x`` of the camera side of :class:`NormalBlocks`: calibration, then pose corrections."""
+        return np.concatenate([np.arange(self.n_calibration), np.arange(self.s_poses.start, self.s_poses.stop)])
+
     # -- model -----------------------------------------------------------------------------------------
     def _forward(self, x: np.ndarray):
         obs = self.obs
@@ -206,8 +258,9 @@ class ReprojectionModel:
         """Unwhitened pixel residuals ``(M, 2)``, predicted minus observed."""
         return self.project(x) - self.obs.uv
 
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """Analytic Jacobian of :meth:`residuals`, dense ``(n_residuals, size)``."""
+    def jacobian_blocks(self, x: np.ndarray) -> JacobianBlocks:
+        """The analytic Jacobian of :meth:`residuals` by blocks: what each observation's two pixel rows
+        depend on (the calibration, its point, its station's pose correction), then the pose priors."""
         obs, spec = self.obs, self.spec
         corrections, R_flange_base, p_flange, R_camera_flange, p_camera, z, xy = self._forward(x)
         _, distorted, K = self._pixels(x, xy)
@@ -217,25 +270,24 @@ class ReprojectionModel:
         xd, yd = distorted[:, 0], distorted[:, 1]
         M = len(obs.station)
         fu, skew, fv = K[0, 0], K[0, 1], K[1, 1]
-        J = np.zeros((self.n_residuals, self.size))
-        rows_u, rows_v = np.arange(M) * 2, np.arange(M) * 2 + 1
+        J_calibration = np.zeros((M, 2, self.n_calibration))
 
         # intrinsics
         columns = dict(zip(spec.intrinsic_names, range(self.s_intrinsics.start, self.s_intrinsics.stop)))
-        J[rows_u, columns["fu"]] = xd
-        J[rows_v, columns["fv"]] = yd
-        J[rows_u, columns["u0"]] = 1.0
-        J[rows_v, columns["v0"]] = 1.0
+        J_calibration[:, 0, columns["fu"]] = xd
+        J_calibration[:, 1, columns["fv"]] = yd
+        J_calibration[:, 0, columns["u0"]] = 1.0
+        J_calibration[:, 1, columns["v0"]] = 1.0
         if "skew" in columns:
-            J[rows_u, columns["skew"]] = yd
+            J_calibration[:, 0, columns["skew"]] = yd
 
         # distortion coefficients: d(xd, yd)/dk then through [[fu, skew], [0, fv]]
         d_dist = {"k1": (px * r2, py * r2), "k2": (px * r2 * r2, py * r2 * r2),
                   "p1": (2 * px * py, r2 + 2 * py * py), "p2": (r2 + 2 * px * px, 2 * px * py)}
         for column, name in zip(range(self.s_distortion.start, self.s_distortion.stop), spec.distortion_names):
             dxd, dyd = d_dist[name]
-            J[rows_u, column] = fu * dxd + skew * dyd
-            J[rows_v, column] = fv * dyd
+            J_calibration[:, 0, column] = fu * dxd + skew * dyd
+            J_calibration[:, 1, column] = fv * dyd
 
         # pixels with respect to the camera-frame point
         D = distortion_jacobian(xy, coefficients)  # d(xd, yd) / d(x, y)
@@ -247,27 +299,93 @@ class ReprojectionModel:
         P_xy[:, 1, 2] = -xy[:, 1] / z
         G = np.einsum("ij,mjk,mkl->mil", A, D, P_xy)  # d(u, v) / dp_camera, (M, 2, 3)
 
-        def put(block: np.ndarray, first_column):
-            """Write per-observation blocks (M, 2, c) at columns first_column (scalar or (M,)) + 0..c-1."""
-            c = block.shape[2]
-            columns = np.asarray(first_column)[..., None] + np.arange(c)
-            columns = np.broadcast_to(columns, (M, c))
-            J[rows_u[:, None], columns] = block[:, 0, :]
-            J[rows_v[:, None], columns] = block[:, 1, :]
-
         omega = x[self.s_rotation]
-        put(G @ (skew_matrix(p_camera) @ left_jacobian(-omega)), self.s_rotation.start)
-        put(G @ (-R_camera_flange), self.s_translation.start)
+        J_calibration[:, :, self.s_rotation] = G @ (skew_matrix(p_camera) @ left_jacobian(-omega))
+        J_calibration[:, :, self.s_translation] = G @ (-R_camera_flange)
         G_f = G @ R_camera_flange  # d(u, v) / dp_flange
         R_flange_base_obs = R_flange_base[obs.station]
-        put(G_f @ R_flange_base_obs, self.s_points.start + 3 * obs.point)
+        J_point = G_f @ R_flange_base_obs
+        J_pose = prior = None
         if spec.robot_noise:
             dtheta = corrections[obs.station, :3]
-            put(G_f @ (skew_matrix(p_flange) @ left_jacobian(-dtheta)), self.s_poses.start + 6 * obs.station)
-            put(G_f @ (-R_flange_base_obs), self.s_poses.start + 6 * obs.station + 3)
+            J_pose = np.concatenate([G_f @ (skew_matrix(p_flange) @ left_jacobian(-dtheta)),
+                                     G_f @ (-R_flange_base_obs)], axis=2) / spec.pixel_noise_px
             sigma_t, sigma_r = spec.robot_noise
+            prior = np.array([1 / sigma_r] * 3 + [1 / sigma_t] * 3)
+        return JacobianBlocks(J_calibration / spec.pixel_noise_px, J_point / spec.pixel_noise_px, J_pose, prior)
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """The analytic Jacobian of :meth:`residuals`, dense ``(n_residuals, size)`` (for small problems and
+        tests; the solvers work on :meth:`jacobian_blocks`)."""
+        blocks = self.jacobian_blocks(x)
+        obs = self.obs
+        M = len(obs.station)
+        J = np.zeros((self.n_residuals, self.size))
+        rows = np.arange(2 * M).reshape(M, 2)
+        J[: 2 * M, : self.n_calibration] = blocks.calibration.reshape(2 * M, -1)
+        point_columns = self.s_points.start + 3 * obs.point[:, None] + np.arange(3)
+        J[rows[:, :, None], point_columns[:, None, :]] = blocks.point
+        if blocks.pose is not None:
+            pose_columns = self.s_poses.start + 6 * obs.station[:, None] + np.arange(6)
+            J[rows[:, :, None], pose_columns[:, None, :]] = blocks.pose
             prior_rows = 2 * M + np.arange(6 * self.n_stations)
-            weights = np.tile([1 / sigma_r] * 3 + [1 / sigma_t] * 3, self.n_stations)
-            J[prior_rows, self.s_poses.start + np.arange(6 * self.n_stations)] = weights
-        J[: 2 * M] /= spec.pixel_noise_px
+            J[prior_rows, self.s_poses.start + np.arange(6 * self.n_stations)] = np.tile(blocks.prior,
+                                                                                           self.n_stations)
         return J
+
+    def normal_blocks(self, x: np.ndarray, weights: np.ndarray | None = None) -> NormalBlocks:
+        """``J^T W J`` and ``J^T W r`` of the whitened residuals by blocks, for residual weights ``W``
+        (one per residual, default 1): the camera side (calibration, then pose corrections) dense, each
+        point's 3 x 3 block apart. Time and memory grow linearly with the points."""
+        obs = self.obs
+        r = self.residuals(x)
+        blocks = self.jacobian_blocks(x)
+        M, S, N = len(obs.station), self.n_stations, self.obs.n_points
+        w = np.ones(len(r)) if weights is None else np.asarray(weights, dtype=float)
+        w_pixel = w[: 2 * M].reshape(M, 2, 1)
+        r_pixel = (w[: 2 * M] * r[: 2 * M]).reshape(M, 2)
+        n_cal = self.n_calibration
+        has_poses = blocks.pose is not None
+        camera = np.concatenate([blocks.calibration, blocks.pose], axis=2) if has_poses else blocks.calibration
+        weighted = camera * w_pixel
+        n_camera = n_cal + (6 * S if has_poses else 0)
+        U = np.zeros((n_camera, n_camera))
+        W = np.zeros((N, n_camera, 3))
+        g_camera = np.zeros(n_camera)
+        flat = camera.reshape(2 * M, -1)
+        weighted_flat = weighted.reshape(2 * M, -1)
+        U[:n_cal, :n_cal] = weighted_flat[:, :n_cal].T @ flat[:, :n_cal]
+        g_camera[:n_cal] = flat[:, :n_cal].T @ r_pixel.ravel()
+        by_point, point_starts = self._sorted_by(obs.point)
+        coupling = np.swapaxes(weighted, 1, 2) @ blocks.point  # (M, n_cal [+ 6], 3)
+        W[:, :n_cal] = np.add.reduceat(coupling[by_point, :n_cal], point_starts, axis=0)
+        if has_poses:
+            per_obs = np.swapaxes(weighted, 1, 2) @ camera  # (M, n_cal + 6, n_cal + 6)
+            by_station, station_starts = self._sorted_by(obs.station)
+            per_station = np.add.reduceat(per_obs[by_station], station_starts, axis=0)  # (S, ...)
+            gradient = np.add.reduceat(np.einsum("mri,mr->mi", blocks.pose, r_pixel)[by_station], station_starts,
+                                       axis=0)  # (S, 6)
+            prior_w = w[2 * M:].reshape(S, 6)
+            prior_r = r[2 * M:].reshape(S, 6)
+            for s in range(S):
+                pose = slice(n_cal + 6 * s, n_cal + 6 * s + 6)
+                U[:n_cal, pose] = per_station[s, :n_cal, n_cal:]
+                U[pose, :n_cal] = per_station[s, n_cal:, :n_cal]
+                U[pose, pose] = per_station[s, n_cal:, n_cal:] + np.diag(prior_w[s] * blocks.prior ** 2)
+                g_camera[pose] = gradient[s] + prior_w[s] * blocks.prior * prior_r[s]
+            station_columns = n_cal + 6 * obs.station[:, None] + np.arange(6)
+            W[obs.point[:, None], station_columns] = coupling[:, n_cal:]  # each (point, station) pair once
+        point_blocks = np.swapaxes(blocks.point * w_pixel, 1, 2) @ blocks.point
+        V = np.add.reduceat(point_blocks[by_point], point_starts, axis=0)
+        g_point = np.add.reduceat((np.swapaxes(blocks.point, 1, 2) @ r_pixel[:, :, None])[by_point, :, 0],
+                                  point_starts, axis=0)
+        return NormalBlocks(U, W, V, g_camera, g_point, n_cal)
+
+    @staticmethod
+    def _sorted_by(index: np.ndarray) -> tuple[np.ndarray | slice, np.ndarray]:
+        """An order that groups ``index`` (a plain slice when it is sorted already) and where each group
+        starts (every value 0..max present)."""
+        if np.all(np.diff(index) >= 0):
+            return slice(None), np.flatnonzero(np.r_[True, np.diff(index) != 0])
+        order = np.argsort(index, kind="stable")
+        return order, np.flatnonzero(np.r_[True, np.diff(index[order]) != 0])

@@ -3,14 +3,15 @@
 Starts from method ``linear`` (or from priors when the session has no pure translations), triangulates
 every point from every station that sees it, then minimises the reprojection error of all observations
 (general motions included) over the intrinsics, distortion, hand-eye transform and points with
-``scipy.optimize.least_squares`` and the analytic Jacobian of :mod:`selfcal.solvers.model`. The
-covariance is the inverse Gauss-Newton normal matrix at the optimum scaled by the residual variance.
+Levenberg-Marquardt on the block normal equations of :mod:`selfcal.solvers.normal_equations` (the points
+eliminated, so time and memory grow linearly with them; robust losses by iteratively reweighted least
+squares) and the analytic Jacobian of :mod:`selfcal.solvers.model`. The covariance is the inverse
+Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled by the residual variance.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from selfcal.camera import Distortion, Intrinsics
 from selfcal.errors import DegenerateError
@@ -20,6 +21,7 @@ from selfcal.session import Session
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.normal_equations import reprojection_normal
 from selfcal.solvers.options import Loss, Method, Prior, RefineOptions
 from selfcal.solvers.plan import points_outside_image
 from selfcal.solvers.triangulation import triangulate_points
@@ -37,6 +39,27 @@ def _robust_weight(loss: Loss, z: np.ndarray) -> np.ndarray:
     if loss == Loss.CAUCHY:
         return 1 / (1 + s)
     return np.ones_like(z)
+
+
+def _robust_rho(loss: Loss, s: np.ndarray) -> np.ndarray:
+    """scipy's ``rho(s)`` of a squared scaled residual ``s``."""
+    if loss == Loss.HUBER:
+        return np.where(s <= 1, s, 2 * np.sqrt(np.maximum(s, 0.0)) - 1)
+    if loss == Loss.SOFT_L1:
+        return 2 * (np.sqrt(1 + s) - 1)
+    if loss == Loss.CAUCHY:
+        return np.log1p(s)
+    return s
+
+
+def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float):
+    """Levenberg-Marquardt on the block normal equations; a robust loss of scale ``scale`` (whitened units)
+    by iteratively reweighted least squares (see :mod:`selfcal.solvers.lm`)."""
+    if loss == Loss.LINEAR:
+        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x), x0)
+    return levenberg_marquardt(
+        model.residuals, lambda x, r: reprojection_normal(model, x, _robust_weight(loss, r / scale)), x0,
+        cost=lambda r: 0.5 * scale ** 2 * float(np.sum(_robust_rho(loss, (r / scale) ** 2))))
 
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
@@ -60,7 +83,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
     -------
     model : ReprojectionModel
         Its points are the session's points where ``used_points`` is set, in order.
-    fit : scipy.optimize.OptimizeResult or selfcal.solvers.lm.LMResult
+    fit : selfcal.solvers.lm.LMResult
     used_points : numpy.ndarray of bool, shape (N,)
         Points that could be triangulated (seen at two or more stations).
     """
@@ -78,13 +101,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
                               f"calibration parameters and {3 * int(used.sum())} point coordinates: "
                               "more stations or points are needed")
     x0 = model.pack(K0, Distortion(), T_flange_camera0, points0[used])
-    if loss == Loss.LINEAR:
-        fit = levenberg_marquardt(model.residuals, model.jacobian, x0)
-    else:
-        fit = least_squares(model.residuals, x0, jac=model.jacobian, method="trf", loss=str(loss),
-                            f_scale=loss_scale_px / spec.pixel_noise_px, x_scale="jac", max_nfev=200,
-                            xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    return model, fit, used
+    return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px), used
 
 
 def _scatter_points(points: np.ndarray, used: np.ndarray) -> np.ndarray:
@@ -152,7 +169,7 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions = R
         method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),
         warnings=tuple(warnings), distortion=model.distortion(x),
-        uncertainty=calibration_covariance(fit.jac, model, variance_factor),
+        uncertainty=calibration_covariance(fit.normal, model, variance_factor),
         residuals=Residuals.from_observations(residual_px, model.obs.station, point_index, session),
         downweighted=_downweighted(options.loss, options.loss_scale_px, residual_px, model.obs.station,
                                    point_index, session),

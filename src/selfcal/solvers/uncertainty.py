@@ -16,9 +16,8 @@ import numpy as np
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.result import Uncertainty
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.normal_equations import BlockNormal, reprojection_normal
 
-#: Reciprocal condition number of the column-scaled normal matrix below which a covariance is undetermined.
-SINGULAR_RCOND = 1e-14
 
 
 def reporting_names(spec: ModelSpec) -> tuple[str, ...]:
@@ -26,13 +25,16 @@ def reporting_names(spec: ModelSpec) -> tuple[str, ...]:
     return tuple(f"{n}_deg" if n.startswith("rotation_") else n for n in spec.calibration_names)
 
 
-def calibration_covariance(J: np.ndarray, model: ReprojectionModel, variance_factor: float = 1.0) -> Uncertainty:
+def calibration_covariance(normal: BlockNormal, model: ReprojectionModel, variance_factor: float = 1.0) -> Uncertainty:
     """The covariance ``variance_factor * inv(J^T J)`` restricted to the calibration parameters.
+
+    It comes from the reduced (camera) system of the block normal equations, the points eliminated: exact,
+    and linear in the number of points.
 
     Parameters
     ----------
-    J : numpy.ndarray, shape (m, n)
-        Jacobian of the whitened residuals.
+    normal : BlockNormal
+        The normal equations of the whitened (and, for a robust loss, weighted) residuals at the estimate.
     model : ReprojectionModel
     variance_factor : float
         A-posteriori variance factor (1 for the Cramér-Rao bound; residual sum of squares over degrees of
@@ -41,22 +43,15 @@ def calibration_covariance(J: np.ndarray, model: ReprojectionModel, variance_fac
     Returns
     -------
     Uncertainty
-        Entries are NaN when the normal matrix is singular (condition reported as infinity).
+        Entries are NaN when the data do not determine every parameter (condition reported as infinity);
+        ``condition`` is that of the column-scaled reduced system.
     """
-    scale = np.linalg.norm(J, axis=0)
-    scale[scale == 0] = 1.0
-    Js = J / scale
-    eigenvalues, V = np.linalg.eigh(Js.T @ Js)  # the normal matrix: one BLAS-3 product, then n x n
     n_cal = model.n_calibration
-    names = reporting_names(model.spec)
-    if eigenvalues[0] <= SINGULAR_RCOND * eigenvalues[-1]:
-        return Uncertainty(names, np.full((n_cal, n_cal), np.nan), float("inf"))
-    inverse_rows = (V[:n_cal] / np.sqrt(eigenvalues)) / scale[:n_cal, None]  # rows of V L^-1/2
-    covariance = variance_factor * inverse_rows @ inverse_rows.T
+    camera, condition = normal.camera_covariance()
+    covariance = variance_factor * camera[:n_cal, :n_cal]
     to_report = np.ones(n_cal)
     to_report[model.s_rotation] = np.degrees(1.0)
-    covariance = covariance * np.outer(to_report, to_report)
-    return Uncertainty(names, covariance, float(eigenvalues[-1] / eigenvalues[0]))
+    return Uncertainty(reporting_names(model.spec), covariance * np.outer(to_report, to_report), condition)
 
 
 def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np.ndarray,
@@ -104,4 +99,4 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
     if not isinstance(distortion, Distortion):
         distortion = Distortion.from_dict(distortion, DistortionModel.K1K2P1P2)
     x = model.pack(K, distortion, T_flange_camera, points_base)
-    return calibration_covariance(model.jacobian(x), model)
+    return calibration_covariance(reprojection_normal(model, x), model)

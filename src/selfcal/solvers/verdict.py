@@ -47,7 +47,7 @@ def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Resi
     used = np.all(np.isfinite(points), axis=1)
     if not used.any():
         return None, points
-    predicted = project(K, distortion, invert_transform(T_base_camera), points[used])
+    predicted = project(K, distortion, invert_transform(T_base_camera), points[used], behind="project")
     observed = session.points_px[:, used]
     station, point = np.nonzero(np.all(np.isfinite(observed), axis=-1))
     residual = predicted[station, point] - observed[station, point]

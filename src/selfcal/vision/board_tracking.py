@@ -8,28 +8,64 @@ from pathlib import Path
 import numpy as np
 
 from selfcal.errors import InputError, SelfcalError
-from selfcal.solvers.options import Prior
+from selfcal.motions import MotionPlan
+from selfcal.session import Session
+from selfcal.solvers import calibrate
+from selfcal.solvers.options import Method, Options, Prior
+from selfcal.solvers.triangulation import triangulate_points
 from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards
 from selfcal.vision.status import TrackStatus
-from selfcal.vision.tracking import PointsSpec, Tracks, build_session, farthest_point_sampling, rough_prediction
+from selfcal.vision.tracking import (PointsSpec, Tracks, build_session, farthest_point_sampling, predict_pixels,
+                                     rough_prediction)
 
 #: Rounds of renumbering a chessboard against the rough calibration's prediction.
 NUMBERING_ROUNDS = 3
+#: The numbering check calibrates on at most this many well-spread corners (more add nothing to it).
+NUMBERING_POINTS = 40
 #: A pixel seed picks the board corner within this distance.
 SEED_RADIUS_PX = 20
+
+
+def _linear_prediction(session, poses: np.ndarray, pixel_noise_px: float) -> np.ndarray:
+    """Every corner predicted at every pose through the linear method's calibration of at most
+    :data:`NUMBERING_POINTS` well-spread corners, every corner placed from the reference and the pure
+    translations alone: the stations whose numbering the reference fixes."""
+    plan = MotionPlan.of(session)
+    reference = session.points_px[plan.reference_index]
+    seen = np.flatnonzero(np.all(np.isfinite(reference), axis=1))
+    subset = seen[farthest_point_sampling(reference[seen], NUMBERING_POINTS)]
+    few = Session.from_arrays(session.T_base_flange, session.points_px[:, subset], length_unit=session.length_unit,
+                              image_size=session.image_size, names=session.names, reference=session.reference)
+    rough = calibrate(few, Method.LINEAR, Options(pixel_noise_px=pixel_noise_px))
+    trusted = [plan.reference_index, *(m.index for m in plan.translations)]
+    points = triangulate_points(rough.K, rough.distortion.vector,
+                                session.T_base_flange[trusted] @ rough.T_flange_camera, session.points_px[trusted])
+    predicted = predict_pixels(rough, np.nan_to_num(points), poses)
+    predicted[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
+    return predicted
 
 
 def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int, board, length_unit: str,
                                size: tuple[int, int], pixel_noise_px: float, prior: Prior | None,
                                notes: list[str]) -> np.ndarray:
     """Renumber each image's chessboard to fit the robot's motion: the numbering nearest the corners'
-    prediction through a rough calibration of all corners (until no image changes)."""
+    prediction (until no image changes).
+
+    The prediction comes from the linear method where the motions allow it (no prior given), the corners
+    placed from the reference and the pure translations, whose numbering the reference fixes; with a prior,
+    from a rough refinement of all corners. A robust refinement of every image would fit the misnumbered
+    ones too well: with a quarter of the images turned by 180 degrees, the Huber cost is lowest for a
+    degenerate camera (measured: fu 22 px for 800).
+    """
     orders = chessboard_orders(board.cols, board.rows)
     names = [str(s) for s in range(len(corners))]
     for _ in range(NUMBERING_ROUNDS):
         session = build_session(corners, poses, names, names, ref, length_unit, size, names[:0], Path("."))
         try:
-            _, predicted = rough_prediction(session, poses, pixel_noise_px, prior)
+            if prior is None:
+                predicted = _linear_prediction(session, poses, pixel_noise_px)
+            else:
+                _, predicted = rough_prediction(session, poses, pixel_noise_px, prior)
         except SelfcalError as error:
             notes.append(f"the chessboard numbering could not be checked against the robot's motion ({error}); "
                          "it relies on the camera rolling less than 90 degrees between images")
@@ -38,7 +74,8 @@ def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int,
         for s in range(len(corners)):
             if s == ref or not np.all(np.isfinite(corners[s])):
                 continue
-            cost = [np.nanmedian(np.linalg.norm(corners[s][o] - predicted[s], axis=1)) for o in orders]
+            distance = [np.linalg.norm(corners[s][o] - predicted[s], axis=1) for o in orders]
+            cost = [np.median(d[np.isfinite(d)]) if np.isfinite(d).any() else np.inf for d in distance]
             best = int(np.argmin(cost))
             if best:
                 corners[s] = corners[s][orders[best]]
