@@ -3,9 +3,10 @@
     OPENBLAS_NUM_THREADS=1 python benchmarks/refine_scale.py [--points 2,10,50,100,200,500] [--stations 6,30,60]
 
 Random absolute-pose worlds (points at 300-1500 mm, 0.3 px image noise, 0.05 mm / 0.01 deg robot noise), each
-solved four ways: plain loss; Huber loss with k1k2 distortion and robot noise (the issue's hard case); and,
-for problems small enough, scipy's ``least_squares`` (``trf``, dense, the solver refined used for robust
-losses before) on the same model and start. Peak memory is what ``tracemalloc`` sees numpy allocate during
+solved four ways: selfcal's ``refined`` with the plain loss, and with a Huber loss, k1k2 distortion and robot
+noise; scipy's ``least_squares`` (``trf``) on the same model and start with the same loss, dense (the
+solver refined used for robust losses before; only where its Jacobian fits) and with a sparse Jacobian
+and ``tr_solver="lsmr"``. Peak memory is what ``tracemalloc`` sees numpy allocate during
 the solve.
 """
 
@@ -17,6 +18,7 @@ import tracemalloc
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix
 
 from selfcal.camera import Distortion
 from selfcal.errors import DegenerateError
@@ -55,8 +57,31 @@ def measured(function):
     return result, seconds, peak / 2**20
 
 
-def scipy_trf(session, options):
-    """The previous robust path: scipy's dense trust-region solver on the same model and start."""
+def sparse_jacobian(model: ReprojectionModel, x: np.ndarray):
+    """The model's Jacobian as a scipy sparse matrix, assembled from its blocks (no dense array)."""
+    blocks = model.jacobian_blocks(x)
+    obs = model.obs
+    M = len(obs.station)
+    rows = np.arange(2 * M).reshape(M, 2)
+    parts = [(rows[:, :, None], np.arange(model.n_calibration)[None, None, :], blocks.calibration),
+             (rows[:, :, None], (model.s_points.start + 3 * obs.point[:, None] + np.arange(3))[:, None, :],
+              blocks.point)]
+    if blocks.pose is not None:
+        parts.append((rows[:, :, None], (model.s_poses.start + 6 * obs.station[:, None] + np.arange(6))[:, None, :],
+                      blocks.pose))
+        prior_rows = 2 * M + np.arange(6 * model.n_stations)
+        parts.append((prior_rows, model.s_poses.start + np.arange(6 * model.n_stations),
+                      np.tile(blocks.prior, model.n_stations)))
+    r, c, v = zip(*((np.broadcast_to(a, np.broadcast_shapes(a.shape, b.shape, d.shape)).ravel(),
+                     np.broadcast_to(b, np.broadcast_shapes(a.shape, b.shape, d.shape)).ravel(), d.ravel())
+                    for a, b, d in parts))
+    return coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
+                      shape=(model.n_residuals, model.size)).tocsr()
+
+
+def scipy_trf(session, options, *, sparse: bool):
+    """scipy's trust-region solver on the same model and start: dense (the robust path refined had before)
+    or with a sparse Jacobian and LSMR."""
     linear = solve_refined(session, MotionPlan.of(session), RefineOptions(pixel_noise_px=0.3))
     K0, T0 = linear.K.copy(), linear.T_flange_camera
     points0 = triangulate_points(K0, np.zeros(4), session.T_base_flange @ T0, session.points_px)
@@ -65,9 +90,10 @@ def scipy_trf(session, options):
                      (options.robot_noise[0], np.radians(options.robot_noise[1])))
     model = ReprojectionModel(spec, Observations.from_points(session.points_px, session.T_base_flange), T0[:3, :3])
     x0 = model.pack(K0, Distortion(), T0, points0)
-    return least_squares(model.residuals, x0, jac=model.jacobian, method="trf", loss=str(options.loss),
+    jac = (lambda x: sparse_jacobian(model, x)) if sparse else model.jacobian
+    return least_squares(model.residuals, x0, jac=jac, method="trf", loss=str(options.loss),
                          f_scale=options.loss_scale_px / options.pixel_noise_px, x_scale="jac", max_nfev=200,
-                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
+                         xtol=1e-12, ftol=1e-12, gtol=1e-12, tr_solver="lsmr" if sparse else "exact")
 
 
 def main():
@@ -78,8 +104,9 @@ def main():
     cases = {"plain": RefineOptions(pixel_noise_px=0.3),
              "huber+k1k2+robot": RefineOptions(pixel_noise_px=0.3, loss="huber", distortion="k1k2",
                                                robot_noise=(0.05, 0.01))}
-    print("| points | stations | observations | plain: s, MB | huber+k1k2+robot: s, MB | scipy trf, huber+k1k2+robot: s, MB |")
-    print("|---|---|---|---|---|---|")
+    print("| points | stations | observations | selfcal plain: s, MB | selfcal huber+k1k2+robot: s, MB | "
+          "scipy trf dense, huber+k1k2+robot: s, MB | scipy trf sparse LSMR, huber+k1k2+robot: s, MB |")
+    print("|---|---|---|---|---|---|---|")
     for stations in (int(s) for s in args.stations.split(",")):
         for points in (int(p) for p in args.points.split(",")):
             session = session_of(points, stations, seed=points * 100 + stations)
@@ -91,11 +118,13 @@ def main():
             observations = int(np.isfinite(session.points_px[..., 0]).sum())
             size = 2 * observations * (3 * points + 6 * stations + 12)
             if size <= SCIPY_LARGEST * 1000:
-                _, seconds, megabytes = measured(lambda: scipy_trf(session, cases["huber+k1k2+robot"]))
+                _, seconds, megabytes = measured(lambda: scipy_trf(session, cases["huber+k1k2+robot"], sparse=False))
                 cells.append(f"{seconds:.3f}, {megabytes:.0f}")
             else:
                 cells.append("-")
-            print(f"| {points} | {stations} | {observations} | " + " | ".join(cells) + " |", flush=True)
+            _, seconds, megabytes = measured(lambda: scipy_trf(session, cases["huber+k1k2+robot"], sparse=True))
+            cells.append(f"{seconds:.3f}, {megabytes:.0f}")
+            print(f"| {points} | {len(session.stations)} | {observations} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -53,3 +53,18 @@ def test_blank_and_repetitive_images_are_refused():
     patch = extract_patch(stripes, np.array([160.0, 120.0]), 20)
     position, _, status = match_template(stripes, patch, np.array([160.0, 120.0]), None, 20)
     assert position is None and status == TrackStatus.AMBIGUOUS
+
+
+def test_a_huge_search_gate_is_bounded_by_the_image():
+    # A poor rough calibration gives a gate of thousands of pixels; the window stays within the image size.
+    from types import SimpleNamespace
+
+    from selfcal.vision.tracking import TemplateMatcher
+
+    image = textured(3)
+    point = np.array([160.0, 120.0])
+    matcher = TemplateMatcher([image, shifted(image, 3.0, 2.0)])
+    matcher.patches = [extract_patch(image, point, 20)]
+    tracker = SimpleNamespace(n_points=1, observed=np.full((2, 1, 2), np.nan), status=[[None], [None]])
+    matcher._match(tracker, 1, [point], [None], [1e9])
+    assert tracker.status[1][0] in (TrackStatus.OK, TrackStatus.LOST, TrackStatus.AMBIGUOUS)

@@ -259,8 +259,11 @@ class TemplateMatcher:
             if not np.all(np.isfinite(centres[k])):
                 tracker.observed[s, k], tracker.status[s][k] = np.nan, TrackStatus.UNMATCHED
                 continue
-            position, _, state = match_template(self.gray[s], self.patches[k], centres[k], affines[k],
-                                                int(np.ceil(search[k])), None if lines is None else lines[k], band)
+            # A window beyond the image finds nothing more; unbounded, a poor rough calibration's gate made
+            # windows of gigabytes.
+            window = int(np.ceil(min(search[k], max(self.gray[s].shape))))
+            position, _, state = match_template(self.gray[s], self.patches[k], centres[k], affines[k], window,
+                                                None if lines is None else lines[k], band)
             tracker.observed[s, k] = position if position is not None else np.nan
             tracker.status[s][k] = state
 
