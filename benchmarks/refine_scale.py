@@ -7,7 +7,7 @@ solved four ways: selfcal's ``refined`` with the plain loss, and with a Huber lo
 noise; scipy's ``least_squares`` (``trf``) on the same model and start with the same loss, dense (the
 solver refined used for robust losses before; only where its Jacobian fits) and with a sparse Jacobian
 and ``tr_solver="lsmr"``. Peak memory is what ``tracemalloc`` sees numpy allocate during
-the solve.
+a second run of each solve (timed apart: tracing slows numpy).
 """
 
 from __future__ import annotations
@@ -48,10 +48,12 @@ def session_of(points: int, stations: int, seed: int):
 
 
 def measured(function):
-    tracemalloc.start()
+    """Seconds of one run, then the peak memory of a second run under ``tracemalloc`` (which slows numpy)."""
     start = time.perf_counter()
     result = function()
     seconds = time.perf_counter() - start
+    tracemalloc.start()
+    function()
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return result, seconds, peak / 2**20
