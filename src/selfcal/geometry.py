@@ -33,6 +33,9 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 #: How far ``R.T @ R`` may be from the identity before a written rotation matrix is refused.
 MATRIX_ORTHONORMALITY_TOLERANCE = 1e-5
 
+#: Largest magnitude accepted in a pose's rotation part (an angle in degrees or radians, a quaternion).
+MAX_POSE_ANGLE = 1e6
+
 _EULER_PATTERN = re.compile(r"^xyz_euler_([xyzXYZ]{3})$")
 
 
@@ -210,16 +213,26 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
     """
     if isinstance(convention, str):
         convention = parse_pose_convention(convention)
+    if convention.kind == "matrix" and isinstance(values, (list, tuple)) and len(values) == 4 \
+            and all(isinstance(row, (list, tuple)) and len(row) == 4 for row in values):
+        values = [v for row in values for v in row]  # a nested 4x4 matrix, row by row
+    if isinstance(values, (list, tuple)):
+        bad = next((v for v in values if isinstance(v, bool) or not isinstance(v, (int, float, np.number))), None)
+        if bad is not None or not values:
+            raise InputError(f"a {convention.name} pose is a list of {convention.size} numbers; "
+                             f"{bad!r} is not a number (write numbers without quotes)")
     try:
         values = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"a pose must be a list of {convention.size} numbers, got {values!r}") from None
     if values.shape != (convention.size,):
-        raise InputError(
-            f"a {convention.name} pose has {convention.size} numbers, got {values.size}"
-        )
+        shape = "x".join(map(str, values.shape))
+        raise InputError(f"a {convention.name} pose is {convention.size} numbers in one list, got {shape}")
     if not np.all(np.isfinite(values)):
-        raise InputError(f"the pose contains NaN or infinity: {values.tolist()}")
+        raise InputError(f"the pose contains NaN or infinity (or a number too large): {values.tolist()}")
+    if convention.kind != "matrix" and np.abs(values[3:]).max() > MAX_POSE_ANGLE:
+        raise InputError(f"the pose's rotation part {values[3:].tolist()} has a value beyond {MAX_POSE_ANGLE:g}: "
+                         "not an angle nor a quaternion; check the pose convention and the angle unit")
     if convention.kind == "matrix":
         matrix = values.reshape(4, 4)
         rotation = _checked_rotation_from_matrix(matrix)

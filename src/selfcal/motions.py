@@ -17,6 +17,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, rotation_angle_deg
 from selfcal.session import Session
 from selfcal.units import mm_to_length
@@ -58,6 +59,12 @@ class Tolerances:
 
     orientation_deg: float = ORIENTATION_TOLERANCE_DEG
     position_mm: float = POSITION_TOLERANCE_MM
+
+    def __post_init__(self):
+        for name in ("orientation_deg", "position_mm"):
+            value = getattr(self, name)
+            if not 0 <= value < np.inf:
+                raise InputError(f"tolerance {name} must be a finite number of at least 0, got {value}")
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from selfcal.cli.options import NON_NEGATIVE
 from selfcal.cli.text import format_comparison
 from selfcal.io.session_file import load_session, write_session
 from selfcal.result import WarningKind
@@ -18,7 +19,7 @@ from selfcal.solvers import calibrate
 
 
 @click.command()
-@click.option("--image-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, metavar="PX",
+@click.option("--image-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="PX",
               help="Gaussian noise on the image points of the paper's scene.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise generators.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,

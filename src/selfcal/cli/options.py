@@ -76,6 +76,31 @@ def parse_prior(length_unit: str, intrinsics: str | None, mount: str | None,
                  T_flange_camera=parse_prior_mount(mount, length_unit, angle_unit))
 
 
+class FiniteFloat(click.ParamType):
+    """A finite number (never NaN or infinity) within ``[low, high]`` (``low`` excluded when ``open_low``)."""
+
+    name = "number"
+
+    def __init__(self, low: float | None = None, *, open_low: bool = False):
+        self.low, self.open_low = low, open_low
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not np.isfinite(number):
+            self.fail(f"{value!r}: give a finite number", param, ctx)
+        if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
+            self.fail(f"{value!r} must be {'above' if self.open_low else 'at least'} {self.low:g}", param, ctx)
+        return number
+
+
+#: A positive finite number, and a non-negative one.
+POSITIVE = FiniteFloat(0.0, open_low=True)
+NON_NEGATIVE = FiniteFloat(0.0)
+
+
 def tolerance_options(command):
     """``--orientation-tol-deg`` and ``--position-tol-mm``, given to the command as ``tolerances``."""
     def to_tolerances(function):
@@ -85,10 +110,10 @@ def tolerance_options(command):
         return wrapper
 
     command = to_tolerances(command)
-    command = click.option("--orientation-tol-deg", type=float, default=ORIENTATION_TOLERANCE_DEG,
+    command = click.option("--orientation-tol-deg", type=NON_NEGATIVE, default=ORIENTATION_TOLERANCE_DEG,
                            show_default=True,
                            help="Largest orientation change of a station still treated as a pure translation.")(command)
-    return click.option("--position-tol-mm", type=float, default=POSITION_TOLERANCE_MM, show_default=True,
+    return click.option("--position-tol-mm", type=NON_NEGATIVE, default=POSITION_TOLERANCE_MM, show_default=True,
                         help="Largest flange-origin displacement of a station still treated as a pure "
                              "rotation.")(command)
 
@@ -105,7 +130,7 @@ def prior_options(command):
 
 
 def pixel_noise_option(help_text: str):
-    return click.option("--pixel-noise", type=click.FloatRange(min=0, min_open=True), default=PIXEL_NOISE_PX,
+    return click.option("--pixel-noise", type=POSITIVE, default=PIXEL_NOISE_PX,
                         show_default=True, metavar="PX", help=help_text)
 
 
@@ -117,8 +142,8 @@ def robot_noise(ctx, param, value):
         mm, deg = (float(v) for v in value.split(","))
     except ValueError:
         raise click.BadParameter(f"{value!r}: write MM,DEG, for example 0.05,0.01") from None
-    if not (mm > 0 and deg > 0):
-        raise click.BadParameter(f"{value!r}: both numbers must be positive")
+    if not (0 < mm < np.inf and 0 < deg < np.inf):
+        raise click.BadParameter(f"{value!r}: both numbers must be positive and finite")
     return mm, deg
 
 

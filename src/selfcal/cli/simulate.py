@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from selfcal.cli.options import pose_convention
+from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
 from selfcal.sim.scenes import FEATURES, SCENES, scene_world
 from selfcal.sim.truth_file import write_simulation
 
@@ -17,11 +17,11 @@ from selfcal.sim.truth_file import write_simulation
 @click.option("--scene", type=click.Choice(SCENES), default="paper", show_default=True,
               help="paper: Sun et al. 2017, Section IV and Table II; rich: 8 points, 6 translations and 4 "
                    "general motions that keep the points in view.")
-@click.option("--image-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, metavar="PX",
+@click.option("--image-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="PX",
               help="Standard deviation of Gaussian noise on each image coordinate.")
-@click.option("--motion-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, metavar="MM",
+@click.option("--motion-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="MM",
               help="Standard deviation of Gaussian noise on each recorded flange position coordinate.")
-@click.option("--depth-offset", type=float, default=0.0, show_default=True, metavar="MM",
+@click.option("--depth-offset", type=FiniteFloat(), default=0.0, show_default=True, metavar="MM",
               help="Added to the depth of P1 in the reference view (breaks the paper's equal-depth assumption).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise generator.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
@@ -39,9 +39,9 @@ from selfcal.sim.truth_file import write_simulation
                    "wall behind) and name the images in the session.")
 @click.option("--feature", type=click.Choice(FEATURES), default="rings", show_default=True,
               help="With --render: the sticker drawn at each point.")
-@click.option("--blur", type=click.FloatRange(min=0), default=0.7, show_default=True, metavar="PX",
+@click.option("--blur", type=NON_NEGATIVE, default=0.7, show_default=True, metavar="PX",
               help="With --render: Gaussian blur of the images.")
-@click.option("--gray-noise", type=click.FloatRange(min=0), default=1.0, show_default=True, metavar="LEVELS",
+@click.option("--gray-noise", type=NON_NEGATIVE, default=1.0, show_default=True, metavar="LEVELS",
               help="With --render: Gaussian noise of the images in gray levels.")
 def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
              angle_unit, render_dir, feature, blur, gray_noise):

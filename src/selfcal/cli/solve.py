@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 import click
 
 from selfcal.camera import DISTORTION_MODELS
-from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT
-from selfcal.cli.options import parse_prior, pixel_noise_option, prior_options, robot_noise, tolerance_options
+from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT, INTERNAL_ERROR_EXIT
+from selfcal.cli.options import (POSITIVE, parse_prior, pixel_noise_option, prior_options, robot_noise,
+                                 tolerance_options)
 from selfcal.cli.text import format_calibration
-from selfcal.errors import SelfcalError
+from selfcal.errors import InputError, SelfcalError
 from selfcal.io.result_file import result_to_dict
 from selfcal.io.session_file import load_session
 from selfcal.result import Verdict
@@ -32,7 +34,7 @@ from selfcal.solvers.options import Loss, Method, Options, RefineOptions
               help="refined: lens distortion coefficients to estimate (OpenCV's model).")
 @click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,
               help="refined: robust loss.")
-@click.option("--loss-scale", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True,
               metavar="PX", help="refined: scale of the robust loss in pixels.")
 @pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations.")
 @click.option("--robot-noise", callback=robot_noise, default=None, metavar="MM,DEG",
@@ -52,7 +54,8 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
       selfcal solve cell.yaml --distortion k1k2 --robot-noise 0.5,0.05 --pixel-noise 0.2
       selfcal solve a.yaml b.json --json --method linear
     """
-    input_failed = verdict_failed = False
+    _refuse_options_of_refined(click.get_current_context(), method)
+    input_failed = verdict_failed = internal_failed = False
     for index, path in enumerate(sessions):
         try:
             session = load_session(path)
@@ -70,6 +73,13 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
             click.echo(f"selfcal: error: {message}", err=True)
             input_failed = True
             continue
+        except Exception as error:  # noqa: BLE001 - a bug on one file must not hide the others' results
+            if os.environ.get("SELFCAL_DEBUG"):
+                raise
+            click.echo(f"selfcal: internal error: {path}: {type(error).__name__}: {error} (run with "
+                       "SELFCAL_DEBUG=1 for the traceback, and please report it)", err=True)
+            internal_failed = True
+            continue
         verdict_failed |= calibration.verdict == Verdict.FAILED
         if as_json:
             click.echo(json.dumps(result_to_dict(calibration, session=str(path), point_names=session.point_names)))
@@ -77,7 +87,25 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
             if index:
                 click.echo("")
             click.echo(format_calibration(calibration, session=str(path)))
+    if internal_failed:
+        sys.exit(INTERNAL_ERROR_EXIT)
     if input_failed:
         sys.exit(INPUT_ERROR_EXIT)
     if verdict_failed:
         sys.exit(FAILED_VERDICT_EXIT)
+
+
+#: The options only method ``refined`` takes.
+REFINED_ONLY = ("skew", "distortion", "loss", "loss_scale", "robot_noise", "prior_intrinsics", "prior_mount")
+
+
+def _refuse_options_of_refined(ctx: click.Context, method: str) -> None:
+    """An option of ``refined`` given with another method is an error, not silently ignored."""
+    if method == Method.REFINED:
+        return
+    given = [name for name in REFINED_ONLY
+             if ctx.get_parameter_source(name) not in (None, click.core.ParameterSource.DEFAULT)]
+    if given:
+        flags = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise InputError(f"{flags}: only method refined takes {'it' if len(given) == 1 else 'them'}; drop "
+                         f"{'it' if len(given) == 1 else 'them'} or use --method refined")

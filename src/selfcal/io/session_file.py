@@ -74,7 +74,8 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         raise fail(f"field 'format' is {data.get('format')!r}; this version reads {FORMAT!r}")
 
     units = data.get("units")
-    if not isinstance(units, dict) or set(units) != {"length", "angle"}:
+    if (not isinstance(units, dict) or set(units) != {"length", "angle"}
+            or not all(isinstance(v, str) for v in units.values())):
         raise fail("field 'units' must be {length: mm|m, angle: deg|rad}, "
                    f"got {units!r}")
     length_unit, angle_unit = units["length"], units["angle"]
@@ -101,6 +102,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         raise fail("field 'stations' must be a non-empty list of stations")
 
     stations: list[Station] = []
+    names_seen: set[str] = set()
     first_count: tuple[str, int] | None = None
     for index, entry in enumerate(stations_data):
         where = f"station #{index + 1}"
@@ -108,13 +110,15 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
             raise fail(f"{where}: a station is a mapping with name, flange_pose and points")
         name = entry.get("name")
         if not isinstance(name, str) or not name.strip():
-            raise fail(f"{where}, field 'name': every station needs a non-empty name")
+            raise fail(f"{where}, field 'name': every station needs a non-empty name (a string)")
+        if not name.isprintable():
+            raise fail(f"{where}, field 'name': {name!r} holds a control character; use printable characters")
         where = f"station {name!r}"
         unknown = sorted(set(entry) - _STATION_KEYS)
         if unknown:
             raise fail(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}; "
                        f"the fields are {', '.join(sorted(_STATION_KEYS))}")
-        if any(station.name == name for station in stations):
+        if name in names_seen:
             raise fail(f"{where}, field 'name': the name is used by two stations; names must be unique")
         if "flange_pose" not in entry:
             raise fail(f"{where}, field 'flange_pose' is missing")
@@ -133,10 +137,11 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         if image is not None and not isinstance(image, str):
             raise fail(f"{where}, field 'image' must be a file name, got {image!r}")
         stations.append(Station(name=name, T_base_flange=T, points_px=points, image=image))
+        names_seen.add(name)
 
     names = [station.name for station in stations]
     reference = data.get("reference", names[0])
-    if reference not in names:
+    if not isinstance(reference, str) or reference not in names:
         raise fail(f"field 'reference' is {reference!r}, which is not a station; the stations are "
                    f"{', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
 
@@ -164,8 +169,9 @@ def _parse_points(value: object, fail) -> np.ndarray:
         if (not isinstance(item, list) or len(item) != 2
                 or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in item)):
             raise fail(f"point {k} must be [u, v] or null, got {item!r}")
-        if not all(math.isfinite(c) for c in item):
-            raise fail(f"point {k} is {item!r}; write null for a point that is not seen, never NaN or inf")
+        if not all(math.isfinite(float(c)) if abs(c) < 1e300 else False for c in item):
+            raise fail(f"point {k} is {item!r}; write null for a point that is not seen, never NaN, inf or a "
+                       "number beyond any image")
         points[k] = item
     return points
 

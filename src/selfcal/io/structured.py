@@ -3,11 +3,46 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import yaml
 
 from selfcal.errors import InputError
+
+
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's C parser where available
+
+
+class _StrictLoader(_Loader):
+    """YAML's safe loader that refuses a key given twice in one mapping (plain YAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, (str, int, float)):
+                continue
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice in one "
+                                                        "mapping", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 reads 1e-3 (an exponent without a dot) as a string; read it as the number it is (YAML 1.2, JSON).
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def _unique_keys(pairs: list[tuple]) -> dict:
+    """A JSON object, refusing a key given twice (plain JSON keeps the last)."""
+    keys = [key for key, _ in pairs]
+    twice = next((key for key in keys if keys.count(key) > 1), None)
+    if twice is not None:
+        raise ValueError(f"the key {twice!r} is given twice in one object")
+    return dict(pairs)
 
 
 def read_structured_file(path: str | Path) -> object:
@@ -20,20 +55,28 @@ def read_structured_file(path: str | Path) -> object:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
+        data = path.read_bytes()
+    except OSError as error:
         raise InputError(f"{path}: cannot read the file ({error.strerror or error})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data[: error.start].count(b"\n") + 1
+        raise InputError(f"{path}: line {line}: byte 0x{data[error.start]:02x} is not UTF-8 (a file saved in "
+                         "another encoding, e.g. a degree sign from Windows); save the file as UTF-8") from None
     suffix = path.suffix.lower()
     if suffix != ".yaml" and suffix != ".yml":
         try:
-            return json.loads(text)
+            return json.loads(text, object_pairs_hook=_unique_keys)
         except json.JSONDecodeError as error:
             if suffix == ".json":
                 raise InputError(
                     f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})"
                 ) from None
+        except ValueError as error:  # a key twice
+            raise InputError(f"{path}: {error}") from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a safe loader, see _StrictLoader
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""

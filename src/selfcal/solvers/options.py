@@ -73,8 +73,8 @@ class Options:
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
-        if not self.pixel_noise_px > 0:
-            raise InputError(f"the expected pixel noise must be positive, got {self.pixel_noise_px}")
+        if not 0 < self.pixel_noise_px < np.inf:
+            raise InputError(f"the expected pixel noise must be positive and finite, got {self.pixel_noise_px}")
 
 
 @dataclass(frozen=True)
@@ -110,12 +110,13 @@ class RefineOptions(Options):
         object.__setattr__(self, "loss", Loss.parse(self.loss))
         if not isinstance(self.skew, (bool, np.bool_)):
             raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")
-        if not self.loss_scale_px > 0:
-            raise InputError(f"the loss scale must be positive, got {self.loss_scale_px}")
+        if not 0 < self.loss_scale_px < np.inf:
+            raise InputError(f"the loss scale must be positive and finite, got {self.loss_scale_px}")
         if self.robot_noise is not None:
             sigma_mm, sigma_deg = self.robot_noise
-            if not (sigma_mm > 0 and sigma_deg > 0):
-                raise InputError(f"robot noise must be two positive numbers (mm, deg), got {self.robot_noise}")
+            if not (0 < sigma_mm < np.inf and 0 < sigma_deg < np.inf):
+                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), got "
+                                 f"{self.robot_noise}")
 
 
 #: The options type of each method.

@@ -1,0 +1,122 @@
+"""Hostile input: every bad file or option ends in exit 2 with one line that names what is wrong."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from helpers import run_cli as run
+
+GOOD_POSE = "[600, 0, 800, 0, 0.7071068, 0.7071068, 0]"
+
+
+def session_text(*, pose=GOOD_POSE, name="s0", units="{length: mm, angle: deg}", convention="xyz_quat_wxyz",
+                 point="[720.0, 520.0]", extra="", other_pose=GOOD_POSE):
+    return (f"format: selfcal-session/1\nunits: {units}\npose_convention: {convention}\nimage_size: [1000, 1000]\n"
+            f"{extra}stations:\n  - name: {name}\n    flange_pose: {pose}\n    points: [{point}, [80.0, 40.0]]\n"
+            f"  - name: s1\n    flange_pose: {other_pose}\n    points: [[750.9, 579.4], [81.0, 41.0]]\n")
+
+
+CASES = {
+    "non-UTF-8 byte": (b"# 20\xb0 C, cp1252\n" + session_text().encode(), "line 1: byte 0xb0 is not UTF-8"),
+    "huge integer in a point": (session_text(point="[1" + "0" * 400 + ", 5]"), "point 0 is"),
+    "huge integer in a pose": (session_text(pose="[1" + "0" * 400 + ", 0, 800, 0, 0.7071068, 0.7071068, 0]"),
+                               "field 'flange_pose'"),
+    "a 1e300 rotation vector": (session_text(convention="xyz_rotvec", pose="[600, 0, 800, 1e300, 0, 0]",
+                                             other_pose="[600, 0, 800, 1e-3, 0, 0]"), "beyond 1e+06"),
+    "a list as the length unit": (session_text(units="{length: [mm], angle: deg}"), "field 'units'"),
+    "a list as the pose convention": (session_text(convention="[xyz_rotvec]"), "pose convention must be a string"),
+    "a mapping as a name": (session_text(name="{a: 1}"), "field 'name'"),
+    "a list as the reference": (session_text(extra="reference: [s0]\n"), "field 'reference'"),
+    "a quoted number in a pose": (session_text(pose="[600, '0', 800, 0, 0.7071068, 0.7071068, 0]"),
+                                  "'0' is not a number"),
+    "a boolean in a pose": (session_text(pose="[600, true, 800, 0, 0.7071068, 0.7071068, 0]"), "True is not"),
+    "a key given twice": (session_text(extra="image_size: [640, 480]\n"), "'image_size' is given twice"),
+    "a control character in a name": (session_text(name='"s\\u0007"'), "control character"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_session_files_give_one_line_and_exit_2(tmp_path, case):
+    content, message = CASES[case]
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    code, out, err = run("solve", path)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith(f"selfcal: error: {path}") and message in lines[0], lines[0]
+
+
+def test_a_nested_matrix_pose_is_read_row_by_row(tmp_path):
+    rows = np.eye(4)
+    rows[:3, 3] = [600, 0, 800]
+    path = tmp_path / "nested.yaml"
+    path.write_text(session_text(convention="matrix", pose=json.dumps(rows.tolist()),
+                                 other_pose=json.dumps(rows.ravel().tolist())))
+    from selfcal.io.session_file import load_session
+
+    assert np.allclose(load_session(path).stations[0].T_base_flange, rows)
+
+
+def test_a_key_twice_in_json_is_refused(tmp_path):
+    path = tmp_path / "twice.json"
+    path.write_text('{"format": "selfcal-session/1", "format": "selfcal-session/1"}')
+    code, _, err = run("solve", path)
+    assert code == 2 and "'format' is given twice" in err
+
+
+@pytest.mark.parametrize("option", [["--pixel-noise", "nan"], ["--pixel-noise", "-1"], ["--loss-scale", "inf"],
+                                    ["--robot-noise", "nan,1"], ["--orientation-tol-deg", "nan"],
+                                    ["--position-tol-mm", "-0.1"]])
+def test_numeric_options_refuse_nan_infinity_and_out_of_range(tmp_path, option):
+    path = tmp_path / "s.yaml"
+    path.write_text(session_text())
+    code, _, err = run("solve", path, *option)
+    assert code == 2 and option[0] in err and "Traceback" not in err
+
+
+def test_simulate_refuses_a_nan_noise(tmp_path):
+    code, _, err = run("simulate", "--image-noise", "nan", "--out", tmp_path / "x.yaml")
+    assert code == 2 and "--image-noise" in err and not (tmp_path / "x.yaml").exists()
+
+
+@pytest.mark.parametrize("method", ["sun2017", "linear"])
+def test_options_of_refined_with_another_method_are_an_error(tmp_path, method):
+    path = tmp_path / "paper.yaml"
+    assert run("simulate", "--out", path)[0] == 0
+    code, _, err = run("solve", path, "--method", method, "--distortion", "k1k2", "--robot-noise", "1,1")
+    assert code == 2
+    assert err.strip() == ("selfcal: error: --distortion, --robot-noise: only method refined takes them; drop "
+                           "them or use --method refined")
+    assert run("solve", path, "--method", method)[0] in (0, 1)
+
+
+def test_an_internal_error_on_one_file_does_not_hide_the_others(tmp_path, monkeypatch):
+    solve_command = importlib.import_module("selfcal.cli.solve")  # the module, not the command it defines
+
+    good, bad = tmp_path / "good.yaml", tmp_path / "bad.yaml"
+    for path in (good, bad):
+        assert run("simulate", "--scene", "rich", "--out", path)[0] == 0
+    real = solve_command.calibrate
+
+    def fails_on_bad(session, *args, **kwargs):
+        if session.source == str(bad):
+            raise RuntimeError("a bug")
+        return real(session, *args, **kwargs)
+
+    monkeypatch.setattr(solve_command, "calibrate", fails_on_bad)
+    code, out, err = run("solve", bad, good, "--json")
+    assert code == 3 and json.loads(out)["verdict"] == "good"
+    assert err.strip().startswith(f"selfcal: internal error: {bad}: RuntimeError: a bug")
+
+
+def test_an_exponent_without_a_dot_is_a_number_in_yaml(tmp_path):
+    path = tmp_path / "exponent.yaml"
+    path.write_text(session_text(convention="xyz_rotvec", pose="[6e2, 0, 8e2, 1e-3, 0, 0]",
+                                 other_pose="[600, 0, 800, 0, 0, 0]"))
+    from selfcal.io.session_file import load_session
+
+    assert np.allclose(load_session(path).stations[0].T_base_flange[:3, 3], [600, 0, 800])
