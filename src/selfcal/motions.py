@@ -162,18 +162,21 @@ class MotionPlan:
     reference_index : int
     tolerances : Tolerances
         The tolerances the motions were classified with.
+    length_unit : str
+        The unit of the motions' translations.
     """
 
     motions: tuple[Motion, ...]
     reference_index: int
     tolerances: Tolerances = field(default_factory=Tolerances)
+    length_unit: str = "mm"
 
     @classmethod
     def of(cls, session: Session, tolerances: Tolerances = Tolerances()) -> MotionPlan:
         """Classify every station of ``session`` relative to its reference station."""
         motions = classify_poses(session.T_base_flange, session.reference_index, session.length_unit,
                                  names=session.names, tolerances=tolerances)
-        return cls(tuple(motions), session.reference_index, tolerances)
+        return cls(tuple(motions), session.reference_index, tolerances, session.length_unit)
 
     def of_kind(self, *kinds: MotionKind) -> list[Motion]:
         """The motions of the given kinds, in session order."""

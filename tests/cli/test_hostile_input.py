@@ -120,3 +120,34 @@ def test_an_exponent_without_a_dot_is_a_number_in_yaml(tmp_path):
     from selfcal.io.session_file import load_session
 
     assert np.allclose(load_session(path).stations[0].T_base_flange[:3, 3], [600, 0, 800])
+
+
+def _with_lengths(path, out, unit, scale):
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    data["units"]["length"] = unit
+    for station in data["stations"]:
+        station["flange_pose"][:3] = [v * scale for v in station["flange_pose"][:3]]
+    out.write_text(yaml.safe_dump(data))
+    return out
+
+
+@pytest.mark.parametrize("method", ["sun2017", "linear", "refined"])
+def test_millimetres_declared_as_metres_are_named(tmp_path, method):
+    path = tmp_path / "paper.yaml"
+    assert run("simulate", "--out", path)[0] == 0
+    wrong = _with_lengths(path, tmp_path / "wrong.yaml", "m", 1.0)
+    code, out, _ = run("solve", wrong, "--method", method, "--json")
+    result = json.loads(out)
+    assert code == 1 and result["verdict"] == "failed"
+    assert any("millimetres declared as metres" in reason for reason in result["verdict_reasons"])
+
+
+@pytest.mark.parametrize("method", ["sun2017", "linear", "refined"])
+def test_metres_declared_as_millimetres_are_named(tmp_path, method):
+    path = tmp_path / "paper.yaml"
+    assert run("simulate", "--out", path)[0] == 0
+    wrong = _with_lengths(path, tmp_path / "wrong.yaml", "mm", 1e-3)
+    code, _, err = run("solve", wrong, "--method", method)
+    assert code == 2 and "if the poses are in metres, the session must say units.length: m" in err

@@ -28,6 +28,7 @@ from selfcal.motions import Motion, MotionKind, MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.units import length_to_mm
 
 #: Refused: translations whose directions all lie within this angle of one plane (or one line).
 COPLANAR_LIMIT_DEG = 1.0
@@ -37,6 +38,8 @@ PARALLEL_AXES_LIMIT_DEG = 1.0
 NEAR_DEGENERATE_DEG = 5.0
 #: Warned of: a translation within this angle of a camera axis, or parallel to a camera plane.
 CAMERA_AXIS_LIMIT_DEG = 5.0
+#: A plan refused whose flange moves by less than this (mm) is named as a likely unit mistake.
+UNIT_HINT_MM = 2.0
 #: Warned of: a motion whose largest image displacement is below this many noise sigmas.
 SMALL_MOTION_SIGMAS = 20.0
 
@@ -105,8 +108,17 @@ def check_rotation_axes(rotations: list[Motion]) -> None:
 
 
 def check_linear_plan(plan: MotionPlan) -> None:
-    """The refusals of the linear methods: enough translations and rotations, none degenerate."""
-    check_translations(plan.translations)
+    """The refusals of the linear methods: enough translations and rotations, none degenerate. When the
+    flange barely moves at all, the refusal says that the lengths may be in metres written as millimetres."""
+    try:
+        check_translations(plan.translations)
+    except DegenerateError as error:
+        largest_mm = length_to_mm(max((m.displacement for m in plan.motions), default=0.0), plan.length_unit)
+        if largest_mm < UNIT_HINT_MM:
+            raise DegenerateError(f"{error}; the flange moves by at most {largest_mm:.3g} mm between stations, "
+                                  "which no calibration can use: if the poses are in metres, the session must "
+                                  "say units.length: m") from None
+        raise
     check_rotation_axes(plan.rotating)
 
 

@@ -27,6 +27,7 @@ class Thresholds:
     translation_mm_poor: float = 5.0
     translation_mm_failed: float = 50.0
     condition_poor: float = 1e12
+    hand_eye_mm_implausible: float = 2000.0
 
 
 def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Residuals | None, np.ndarray]:
@@ -58,6 +59,12 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
           thresholds: Thresholds = Thresholds()) -> tuple[Verdict, list[str]]:
     """The verdict and its reasons."""
     failed, poor = [], []
+    offset_mm = length_to_mm(float(np.linalg.norm(calibration.T_flange_camera[:3, 3])), calibration.length_unit)
+    if offset_mm > thresholds.hand_eye_mm_implausible:
+        hint = ("the poses' lengths look like millimetres declared as metres (units.length)"
+                if calibration.length_unit == "m" else "check the unit of the poses' lengths (units.length)")
+        failed.append(f"the camera comes out {offset_mm / 1000:.3g} m from the flange, implausible for a camera "
+                      f"on a robot's flange: {hint}")
     fit = calibration.fit
     if fit is not None and not fit.converged:
         failed.append("the refinement did not converge")
