@@ -174,8 +174,9 @@ class Residuals:
         squared = np.sum(residual_px**2, axis=1)
 
         def rms_by(index, names):
-            return {names[i]: float(np.sqrt(squared[index == i].mean() / 2))
-                    for i in range(len(names)) if np.any(index == i)}
+            counts = np.bincount(index, minlength=len(names))
+            sums = np.bincount(index, weights=squared, minlength=len(names))
+            return {names[i]: float(np.sqrt(sums[i] / counts[i] / 2)) for i in np.flatnonzero(counts)}
 
         return cls(rms_px=float(np.sqrt(squared.mean() / 2)), max_px=float(np.sqrt(squared.max())),
                    per_station=rms_by(station, session.names), per_point=rms_by(point, session.point_names),

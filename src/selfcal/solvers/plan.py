@@ -18,8 +18,6 @@ The camera-axis checks need the camera's orientation on the flange, so they use 
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -61,11 +59,19 @@ def _line_and_plane_spread_deg(translations: list[Motion]) -> tuple[float, float
     return float(off_line.max()), float(off_plane.max())
 
 
+#: Rotation axes compared pair by pair; of more, those farthest from their mean line (for 20 000 stations).
+AXES_COMPARED = 1000
+
+
 def _widest_axis_angle_deg(rotating: list[Motion]) -> float:
     """The largest angle between two rotation axes (as lines, so at most 90 degrees)."""
-    axes = np.array([Rotation.from_matrix(m.R).as_rotvec() for m in rotating])
+    axes = Rotation.from_matrix(np.array([m.R for m in rotating])).as_rotvec()
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    return max(np.degrees(np.arccos(np.clip(abs(a @ b), 0, 1))) for a, b in itertools.combinations(axes, 2))
+    if len(axes) > AXES_COMPARED:  # the widest pair lies among the axes farthest from the dominant line
+        dominant = np.linalg.eigh(axes.T @ axes)[1][:, -1]
+        axes = axes[np.argsort(np.abs(axes @ dominant))[:AXES_COMPARED]]
+    cosines = np.clip(np.abs(axes @ axes.T), 0, 1)
+    return float(np.degrees(np.arccos(cosines.min())))
 
 
 def check_translations(translations: list[Motion]) -> None:
