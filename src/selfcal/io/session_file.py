@@ -20,7 +20,6 @@ station and the field.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -169,7 +168,7 @@ def _parse_points(value: object, fail) -> np.ndarray:
         if (not isinstance(item, list) or len(item) != 2
                 or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in item)):
             raise fail(f"point {k} must be [u, v] or null, got {item!r}")
-        if not all(math.isfinite(float(c)) if abs(c) < 1e300 else False for c in item):
+        if not all(abs(c) < 1e300 for c in item):  # NaN and infinity fail too
             raise fail(f"point {k} is {item!r}; write null for a point that is not seen, never NaN, inf or a "
                        "number beyond any image")
         points[k] = item
