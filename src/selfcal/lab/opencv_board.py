@@ -103,14 +103,17 @@ def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_ba
     R_target2cam = [T[:3, :3] for T in T_camera_board]
     t_target2cam = [T[:3, 3].reshape(3, 1) for T in T_camera_board]
     results = {}
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    logging = getattr(cv2.utils, "logging", None)  # absent in OpenCV 4.10, for one
+    level = logging.getLogLevel() if logging else None
+    if logging:
+        logging.setLogLevel(logging.LOG_LEVEL_SILENT)
     try:
         for name, method in HAND_EYE_METHODS.items():
             R, t = cv2.calibrateHandEye(R_gripper2base, t_gripper2base, R_target2cam, t_target2cam, method=method)
             failed = np.array_equal(R, np.eye(3)) and not np.any(t)
             results[name] = None if failed else make_transform(R, np.ravel(t))
     finally:
-        cv2.utils.logging.setLogLevel(level)
+        if logging:
+            logging.setLogLevel(level)
     return BoardCalibration(K=K, distortion=distortion.ravel(), rms_px=float(rms), T_camera_board=T_camera_board,
                             T_flange_camera=results, stations=stations)
