@@ -135,8 +135,10 @@ def project(K: np.ndarray, distortion: Distortion | np.ndarray | None, T_camera_
     -------
     numpy.ndarray, shape (..., N, 2)
     """
-    coefficients = np.zeros(4) if distortion is None else distortion_vector(distortion) \
-        if isinstance(distortion, Distortion) else np.asarray(distortion, dtype=float)
+    if isinstance(distortion, Distortion):
+        coefficients = distortion.vector
+    else:
+        coefficients = np.zeros(4) if distortion is None else np.asarray(distortion, dtype=float)
     T_camera_base = np.asarray(T_camera_base, dtype=float)
     p = np.einsum("...ij,nj->...ni", T_camera_base[..., :3, :3], points_base) + T_camera_base[..., None, :3, 3]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -192,10 +192,6 @@ class MotionPlan:
         """The motions that rotate the flange: pure rotations and general motions."""
         return self.of_kind(MotionKind.ROTATION, MotionKind.GENERAL)
 
-    @property
-    def kinds(self) -> list[MotionKind]:
-        return [m.kind for m in self.motions]
-
     def groups(self) -> dict[str, tuple[str, ...]]:
         """Station names by group: ``{"translations": ..., "rotations": ..., "general": ..., "repeats": ...}``."""
         return {group: tuple(m.name for m in self.motions if m.kind == kind) for kind, group in GROUP_NAMES.items()}

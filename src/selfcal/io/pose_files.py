@@ -151,8 +151,6 @@ def read_poses(source: str, pose_format: str, *, angle_unit: str | None = None) 
     if pose_format == "rowmajor4x4":
         return read_rowmajor4x4(source), None, None
     if pose_format == "visp_yaml":
-        from glob import glob
-
         files = sorted(glob(source), key=natural_key) if any(ch in source for ch in "*?[") else [source]
         if not files:
             raise InputError(f"--poses {source!r}: no file matches")

@@ -38,10 +38,11 @@ _StrictLoader.add_implicit_resolver(
 
 def _unique_keys(pairs: list[tuple]) -> dict:
     """A JSON object, refusing a key given twice (plain JSON keeps the last)."""
-    keys = [key for key, _ in pairs]
-    twice = next((key for key in keys if keys.count(key) > 1), None)
-    if twice is not None:
-        raise ValueError(f"the key {twice!r} is given twice in one object")
+    seen = set()
+    for key, _ in pairs:
+        if key in seen:
+            raise ValueError(f"the key {key!r} is given twice in one object")
+        seen.add(key)
     return dict(pairs)
 
 

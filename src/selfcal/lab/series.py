@@ -44,19 +44,19 @@ PAPER_TABLE_III = {
 }
 
 
-def _run_paper(result: LevelResult, worlds, points, poses, methods, refined_options, progress) -> LevelResult:
+def _run_paper(bound, worlds, points, poses, methods, refined_options, progress) -> LevelResult:
     """selfcal's methods on a batch of the paper's scene: the linear ones batched with the planned roles."""
     chosen = {m: (refined_options if m == "refined" else {}) for m in ("sun2017", "linear", "refined") if m in methods}
-    result.methods.update(run_trials(worlds, points, poses, methods=chosen, planned_roles=True, progress=progress))
-    return result
+    return LevelResult(run_trials(worlds, points, poses, methods=chosen, planned_roles=True, progress=progress),
+                       bound)
 
 
 def run_image_noise(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
     """Section IV-A: Gaussian noise of ``level`` px on the image points."""
     world = paper_world()
     points, poses = noisy_observations(world, trials, rng, image_noise_px=level)
-    result = LevelResult(bound=world_bound(world, image_noise_px=level))
-    return _run_paper(result, [world], points, poses, methods, {"skew": True, "pixel_noise_px": level}, progress)
+    return _run_paper(world_bound(world, image_noise_px=level), [world], points, poses, methods,
+                      {"skew": True, "pixel_noise_px": level}, progress)
 
 
 def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng, progress) -> LevelResult:
@@ -65,13 +65,12 @@ def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng,
     # Tolerances wide enough that noisy records keep their planned roles (as a user would set them).
     options = {"skew": True, "pixel_noise_px": 0.01,
                "tolerances": Tolerances(max(0.05, 10 * rotation), max(0.05, 10 * position))}
-    result = LevelResult(bound={q: 0.0 for q in QUANTITIES})
+    bound = {q: 0.0 for q in QUANTITIES}
     if position > 0 or rotation > 0:
         robot = (max(position, 1e-4), max(rotation, 1e-4))
         options["robot_noise"] = robot
         bound = world_bound(world, image_noise_px=1e-3, robot_noise=(robot[0], np.radians(robot[1])))
-        result = LevelResult(bound=bound)
-    return _run_paper(result, [world], points, poses, methods, options, progress)
+    return _run_paper(bound, [world], points, poses, methods, options, progress)
 
 
 def run_motion_noise(level: float, **kwargs) -> LevelResult:
@@ -90,7 +89,7 @@ def run_depth_offset(level: float, *, trials: int, methods, rng: np.random.Gener
     worlds = [paper_world(depth_offset_mm=o) for o in offsets]
     points = np.stack([w.project() for w in worlds])
     poses = np.broadcast_to(worlds[0].T_base_flange, (trials, *worlds[0].T_base_flange.shape)).copy()
-    return _run_paper(LevelResult(), worlds, points, poses, methods, {"skew": True, "pixel_noise_px": 0.01}, progress)
+    return _run_paper(None, worlds, points, poses, methods, {"skew": True, "pixel_noise_px": 0.01}, progress)
 
 
 def run_vs_opencv(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:

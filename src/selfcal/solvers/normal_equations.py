@@ -117,7 +117,9 @@ class BlockNormal:
         return rows @ rows.T, float(eigenvalues[-1] / eigenvalues[0])
 
 
-def reprojection_normal(model: ReprojectionModel, x: np.ndarray, weights: np.ndarray | None = None) -> BlockNormal:
-    """The block normal equations of ``model`` at ``x``, with residual ``weights`` (default 1)."""
+def reprojection_normal(model: ReprojectionModel, x: np.ndarray, weights: np.ndarray | None = None,
+                        residuals: np.ndarray | None = None) -> BlockNormal:
+    """The block normal equations of ``model`` at ``x``, with residual ``weights`` (default 1); ``residuals``
+    are the model's at ``x`` when the caller has them already."""
     point_index = model.s_points.start + np.arange(3 * model.obs.n_points).reshape(-1, 3)
-    return BlockNormal(model.normal_blocks(x, weights), model.camera_side(), point_index)
+    return BlockNormal(model.normal_blocks(x, weights, residuals), model.camera_side(), point_index)

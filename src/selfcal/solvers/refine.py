@@ -56,9 +56,9 @@ def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float):
     """Levenberg-Marquardt on the block normal equations; a robust loss of scale ``scale`` (whitened units)
     by iteratively reweighted least squares (see :mod:`selfcal.solvers.lm`)."""
     if loss == Loss.LINEAR:
-        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x), x0)
+        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0)
     return levenberg_marquardt(
-        model.residuals, lambda x, r: reprojection_normal(model, x, _robust_weight(loss, r / scale)), x0,
+        model.residuals, lambda x, r: reprojection_normal(model, x, _robust_weight(loss, r / scale), r), x0,
         cost=lambda r: 0.5 * scale ** 2 * float(np.sum(_robust_rho(loss, (r / scale) ** 2))))
 
 

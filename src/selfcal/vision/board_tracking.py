@@ -10,8 +10,8 @@ import numpy as np
 from selfcal.errors import InputError, SelfcalError
 from selfcal.motions import MotionPlan
 from selfcal.session import Session
-from selfcal.solvers import calibrate
-from selfcal.solvers.options import Method, Options, Prior
+from selfcal.solvers.linear import solve_linear
+from selfcal.solvers.options import Options, Prior
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards
 from selfcal.vision.status import TrackStatus
@@ -36,7 +36,7 @@ def _linear_prediction(session, poses: np.ndarray, pixel_noise_px: float) -> np.
     subset = seen[farthest_point_sampling(reference[seen], NUMBERING_POINTS)]
     few = Session.from_arrays(session.T_base_flange, session.points_px[:, subset], length_unit=session.length_unit,
                               image_size=session.image_size, names=session.names, reference=session.reference)
-    rough = calibrate(few, Method.LINEAR, Options(pixel_noise_px=pixel_noise_px))
+    rough = solve_linear(few, plan, Options(pixel_noise_px=pixel_noise_px))  # same poses: the same plan
     trusted = [plan.reference_index, *(m.index for m in plan.translations)]
     points = triangulate_points(rough.K, rough.distortion.vector,
                                 session.T_base_flange[trusted] @ rough.T_flange_camera, session.points_px[trusted])
