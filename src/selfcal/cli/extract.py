@@ -28,10 +28,14 @@ NOTES_SHOWN = 20
 @click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default=None,
               help="Angle unit of CSV poses with Euler angles or rotation vectors.")
 @click.option("--detector", required=True, metavar="D",
-              help="circles, crosses, template, chessboard:COLSxROWS or charuco:COLSxROWS:SQUARE_MM:DICT.")
+              help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS or "
+                   "charuco:COLSxROWS:SQUARE_MM:DICT.")
 @click.option("--points", default=None, metavar="SPEC",
               help="auto:N, board corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
-                   "[default: every board corner; auto:8 for other detectors].")
+                   "[default: every board corner; auto:200 for features; auto:8 for other detectors].")
+@click.option("--mask", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
+              help="features: regions to leave out, an image (black = excluded) or a .json/.yaml file "
+                   "{exclude_px: [[[u, v], ...], ...]}.")
 @click.option("--reference", default=None, metavar="NAME",
               help="Reference image [default: the one whose orientation the most images share].")
 @click.option("--overlays", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -40,7 +44,7 @@ NOTES_SHOWN = 20
 @prior_options
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
-def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, points, reference, overlays,
+def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, points, mask, reference, overlays,
             pixel_noise, prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses.
 
@@ -50,6 +54,8 @@ def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, 
           --detector charuco:12x9:60:DICT_5X5_1000 --points 0,87 --out cell.json
       selfcal extract --images 'run/*.png' --poses run/poses.csv --pose-format csv:kuka_abc --units mm \\
           --angle-unit deg --detector circles --points auto:8 --out run.yaml
+      selfcal extract --images 'room/*.png' --poses room/poses.txt --pose-format rowmajor4x4 --units m \\
+          --detector features --out room.json
     """
     from selfcal.vision.extract import extract as run_extract
     from selfcal.vision.extract import load_gray
@@ -63,12 +69,16 @@ def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, 
         raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
     prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
     extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
-                             reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior)
+                             reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior,
+                             mask=mask)
     write_session(extraction.session, out)
     session = extraction.session
     seen = np.all(np.isfinite(session.points_px), axis=2)
     click.echo(f"wrote {out}: {len(session.stations)} stations, {session.n_points} points, "
                f"{int(seen.sum())} of {seen.size} observations found (reference {session.reference})")
+    if extraction.dropped:
+        click.echo(f"dropped {len(extraction.dropped)} track(s) the robust solve found wrong: "
+                   f"{', '.join(extraction.dropped[:NOTES_SHOWN])}")
     for note in extraction.notes[:NOTES_SHOWN]:
         click.echo(f"  - {note}")
     if len(extraction.notes) > NOTES_SHOWN:

@@ -358,15 +358,14 @@ class ReprojectionModel:
         weighted_flat = weighted.reshape(2 * M, -1)
         U[:n_cal, :n_cal] = weighted_flat[:, :n_cal].T @ flat[:, :n_cal]
         g_camera[:n_cal] = flat[:, :n_cal].T @ r_pixel.ravel()
-        by_point, point_starts = self._sorted_by(obs.point)
+        by_point = _Groups(obs.point, N)
         coupling = np.swapaxes(weighted, 1, 2) @ blocks.point  # (M, n_cal [+ 6], 3)
-        W[:, :n_cal] = np.add.reduceat(coupling[by_point, :n_cal], point_starts, axis=0)
+        W[:, :n_cal] = by_point.sum(coupling[:, :n_cal])
         if has_poses:
             per_obs = np.swapaxes(weighted, 1, 2) @ camera  # (M, n_cal + 6, n_cal + 6)
-            by_station, station_starts = self._sorted_by(obs.station)
-            per_station = np.add.reduceat(per_obs[by_station], station_starts, axis=0)  # (S, ...)
-            gradient = np.add.reduceat(np.einsum("mri,mr->mi", blocks.pose, r_pixel)[by_station], station_starts,
-                                       axis=0)  # (S, 6)
+            by_station = _Groups(obs.station, S)
+            per_station = by_station.sum(per_obs)  # (S, ...)
+            gradient = by_station.sum(np.einsum("mri,mr->mi", blocks.pose, r_pixel))  # (S, 6)
             prior_w = w[2 * M:].reshape(S, 6)
             prior_r = r[2 * M:].reshape(S, 6)
             for s in range(S):
@@ -378,16 +377,24 @@ class ReprojectionModel:
             station_columns = n_cal + 6 * obs.station[:, None] + np.arange(6)
             W[obs.point[:, None], station_columns] = coupling[:, n_cal:]  # each (point, station) pair once
         point_blocks = np.swapaxes(blocks.point * w_pixel, 1, 2) @ blocks.point
-        V = np.add.reduceat(point_blocks[by_point], point_starts, axis=0)
-        g_point = np.add.reduceat((np.swapaxes(blocks.point, 1, 2) @ r_pixel[:, :, None])[by_point, :, 0],
-                                  point_starts, axis=0)
+        V = by_point.sum(point_blocks)
+        g_point = by_point.sum((np.swapaxes(blocks.point, 1, 2) @ r_pixel[:, :, None])[:, :, 0])
         return NormalBlocks(U, W, V, g_camera, g_point, n_cal)
 
-    @staticmethod
-    def _sorted_by(index: np.ndarray) -> tuple[np.ndarray | slice, np.ndarray]:
-        """An order that groups ``index`` (a plain slice when it is sorted already) and where each group
-        starts (every value 0..max present)."""
-        if np.all(np.diff(index) >= 0):
-            return slice(None), np.flatnonzero(np.r_[True, np.diff(index) != 0])
-        order = np.argsort(index, kind="stable")
-        return order, np.flatnonzero(np.r_[True, np.diff(index[order]) != 0])
+
+class _Groups:
+    """Sums of per-observation arrays by a group index ``(M,)`` in ``0..n-1``; a group without
+    observations (a station that sees none of the points) sums to zero."""
+
+    def __init__(self, index: np.ndarray, n: int):
+        self.order = slice(None) if np.all(np.diff(index) >= 0) else np.argsort(index, kind="stable")
+        ordered = index[self.order]
+        self.starts = np.flatnonzero(np.r_[True, np.diff(ordered) != 0]) if ordered.size else np.zeros(0, int)
+        self.present = ordered[self.starts]
+        self.n = n
+
+    def sum(self, values: np.ndarray) -> np.ndarray:
+        out = np.zeros((self.n, *values.shape[1:]))
+        if self.starts.size:
+            out[self.present] = np.add.reduceat(values[self.order], self.starts, axis=0)
+        return out

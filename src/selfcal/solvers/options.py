@@ -12,7 +12,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from selfcal.camera import DistortionModel
+from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import InputError, parse_choice
 from selfcal.motions import Tolerances
 from selfcal.solvers.verdict import Thresholds
@@ -48,10 +48,12 @@ class Loss(StrEnum):
 
 @dataclass(frozen=True)
 class Prior:
-    """A starting point for refinement: intrinsics and hand-eye transform (session length unit)."""
+    """A starting point for refinement: intrinsics, hand-eye transform (session length unit) and, optionally,
+    the lens distortion (its coefficients that the refined model does not carry are dropped)."""
 
     K: np.ndarray
     T_flange_camera: np.ndarray
+    distortion: Distortion = field(default_factory=Distortion)
 
 
 @dataclass(frozen=True)

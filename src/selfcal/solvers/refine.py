@@ -64,7 +64,7 @@ def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float):
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
     if prior is not None:
-        return prior.K, prior.T_flange_camera, points_outside_image(session)
+        return prior.K, prior.distortion, prior.T_flange_camera, points_outside_image(session)
     try:
         linear = solve_linear(session, plan)
     except DegenerateError as error:
@@ -72,12 +72,12 @@ def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None
             raise DegenerateError(f"{error}; without enough pure translations and rotations, start the "
                                   "refinement from a prior (--prior-intrinsics and --prior-mount)") from None
         raise
-    return linear.K, linear.T_flange_camera, list(linear.warnings)
+    return linear.K, Distortion(), linear.T_flange_camera, list(linear.warnings)
 
 
 def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, spec: ModelSpec,
-           loss: Loss = Loss.LINEAR, loss_scale_px: float = 1.0):
-    """Refine a starting calibration (no distortion) on every observation of ``session``.
+           loss: Loss = Loss.LINEAR, loss_scale_px: float = 1.0, distortion0: Distortion = Distortion()):
+    """Refine a starting calibration on every observation of ``session``.
 
     Returns
     -------
@@ -89,7 +89,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
     """
     loss = Loss.parse(loss)
     T_base_camera = session.T_base_flange @ T_flange_camera0
-    points0 = triangulate_points(K0, np.zeros(4), T_base_camera, session.points_px)
+    points0 = triangulate_points(K0, distortion0.vector, T_base_camera, session.points_px)
     used = np.all(np.isfinite(points0), axis=1)
     if not used.any():
         raise DegenerateError("no point is seen at two stations: nothing to refine on")
@@ -100,7 +100,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
         raise DegenerateError(f"{observations.station.size * 2} image coordinates for {model.n_calibration} "
                               f"calibration parameters and {3 * int(used.sum())} point coordinates: "
                               "more stations or points are needed")
-    x0 = model.pack(K0, Distortion(), T_flange_camera0, points0[used])
+    x0 = model.pack(K0, distortion0, T_flange_camera0, points0[used])
     return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px), used
 
 
@@ -140,14 +140,14 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions = R
     if options.robot_noise is not None:
         sigma_mm, sigma_deg = options.robot_noise
         noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
-    K0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
+    K0, distortion0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
     if not options.skew:
         K0 = K0.copy()
         K0[0, 1] = 0.0
     spec = ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
                      robot_noise=noise)
     model, fit, used = refine(session, K0, T_flange_camera0, spec=spec, loss=options.loss,
-                              loss_scale_px=options.loss_scale_px)
+                              loss_scale_px=options.loss_scale_px, distortion0=distortion0)
     if not used.all():
         warnings.append(CalibrationWarning(
             WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))

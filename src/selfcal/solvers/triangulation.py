@@ -30,19 +30,17 @@ def triangulate_points(K: np.ndarray, distortion: np.ndarray, T_base_camera: np.
     xy = pixels_to_normalized(K, undistort_pixels(K, distortion, points_px))
     T_camera_base = np.linalg.inv(T_base_camera)
     R, t = T_camera_base[:, :3, :3], T_camera_base[:, :3, 3]
+    seen = np.all(np.isfinite(xy), axis=2)  # (S, N)
+    x, y = np.where(seen, xy[..., 0], 0.0), np.where(seen, xy[..., 1], 0.0)
+    # Two rows per observation: (x R3 - R1) p = t1 - x t3 and (y R3 - R2) p = t2 - y t3; unseen rows are 0.
+    rows = np.stack([x[..., None] * R[:, None, 2] - R[:, None, 0], y[..., None] * R[:, None, 2] - R[:, None, 1]],
+                    axis=2) * seen[..., None, None]  # (S, N, 2, 3)
+    rhs = np.stack([t[:, None, 0] - x * t[:, None, 2], t[:, None, 1] - y * t[:, None, 2]], axis=2) * seen[..., None]
+    normal = np.einsum("snri,snrj->nij", rows, rows)
+    moment = np.einsum("snri,snr->ni", rows, rhs)
     out = np.full((points_px.shape[1], 3), np.nan)
-    for k in range(points_px.shape[1]):
-        seen = np.flatnonzero(np.all(np.isfinite(xy[:, k]), axis=1))
-        if seen.size < 2:
-            continue
-        rows, rhs = [], []
-        for s in seen:
-            x, y = xy[s, k]
-            rows += [x * R[s, 2] - R[s, 0], y * R[s, 2] - R[s, 1]]
-            rhs += [t[s, 0] - x * t[s, 2], t[s, 1] - y * t[s, 2]]
-        A = np.array(rows)
-        singular = np.linalg.svd(A, compute_uv=False)
-        if singular[-1] <= 1e-9 * singular[0]:
-            continue
-        out[k] = np.linalg.lstsq(A, np.array(rhs), rcond=None)[0]
+    eigen = np.linalg.eigvalsh(normal)  # ascending: the squares of the singular values of the rows
+    ok = (seen.sum(axis=0) >= 2) & (eigen[:, 0] > 1e-14 * np.maximum(eigen[:, -1], 1e-300))
+    if ok.any():
+        out[ok] = np.linalg.solve(normal[ok], moment[ok][..., None])[..., 0]
     return out

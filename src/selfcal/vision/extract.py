@@ -5,11 +5,14 @@
 * ``circles``: filled dots or rings, dark or bright (a ring's centre is corrected for perspective);
 * ``crosses``: cross or checker corners (saddle points);
 * ``template``: a patch around each point of the reference image, found again by correlation;
+* ``features``: natural scene points (SIFT keypoints matched between the stations and bootstrapped through
+  the robot's motion, :mod:`selfcal.vision.feature_tracking`): no board, no markers;
 * ``chessboard:COLSxROWS`` (inner corners) and ``charuco:COLSxROWS:SQUARE_MM:DICT``: board corners by id,
   so that any two or more corners can serve as the "arbitrary" points (the board's geometry is not used).
 
-Points (``--points``): ``auto:N`` (N strong, well-spread points of the reference image), board corner ids
-(``0,475``), or pixel seeds in the reference image (``u,v;u,v``; a single seed ends with ``;``).
+Points (``--points``): ``auto:N`` (N strong, well-spread points of the reference image; for ``features``
+the N tracks seen at the most stations, spread in the image and in depth), board corner ids (``0,475``), or
+pixel seeds in the reference image (``u,v;u,v``; a single seed ends with ``;``).
 
 Correspondence: boards by id (:mod:`selfcal.vision.board_tracking`; a chessboard's 180-degree ambiguity is
 resolved against the reference and the robot's motion). Other detectors are tracked by
@@ -32,11 +35,13 @@ from selfcal.session import Session
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.vision.board_tracking import track_board
 from selfcal.vision.boards import BoardDetector, parse_board
+from selfcal.vision.feature_tracking import DEFAULT_COUNT, FeatureTracker
+from selfcal.vision.masks import load_mask
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.tracking import CandidateMatcher, TemplateMatcher, Tracker, build_session, parse_points_spec
 
-DETECTORS = ("circles", "crosses", "template", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT")
+DETECTORS = ("circles", "crosses", "template", "features", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT")
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,8 @@ class Extraction:
     images, names : tuple
         The image files and their station names, in image order (``candidates``, ``predicted`` and
         ``status`` follow it; the session puts the reference first).
+    dropped : tuple of str
+        Natural feature tracks dropped as wrong by the last robust solve.
     """
 
     session: Session
@@ -66,6 +73,7 @@ class Extraction:
     status: tuple[tuple[TrackStatus, ...], ...]
     images: tuple[Path, ...]
     names: tuple[str, ...]
+    dropped: tuple[str, ...] = ()
 
 
 def load_gray(path: Path) -> np.ndarray:
@@ -78,7 +86,8 @@ def load_gray(path: Path) -> np.ndarray:
 
 def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector: str,
             points: str | None = None, reference: str | None = None, session_dir: Path = Path("."),
-            pixel_noise_px: float = PIXEL_NOISE_PX, prior: Prior | None = None) -> Extraction:
+            pixel_noise_px: float = PIXEL_NOISE_PX, prior: Prior | None = None,
+            mask: Path | None = None) -> Extraction:
     """Detect and track points in ``images`` taken at flange poses ``poses (S, 4, 4)``.
 
     Parameters
@@ -100,6 +109,8 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
         Expected noise, for the rough calibrations that check correspondences.
     prior : Prior, optional
         Start of the rough calibrations when the session has no pure translations.
+    mask : pathlib.Path, optional
+        Regions where no natural feature may be taken (:mod:`selfcal.vision.masks`); ``features`` only.
 
     Raises
     ------
@@ -120,7 +131,10 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
                              f"{width} x {height}; all images must have the same size")
     names = _station_names(images)
     ref = _default_reference(poses, length_unit) if reference is None else _reference_index(reference, names, images)
-    tracks = _track(detector, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior)
+    if mask is not None and detector != "features":
+        raise InputError(f"--mask applies to --detector features, not {detector}")
+    mask_image = None if mask is None else load_mask(mask, (width, height))
+    tracks = _track(detector, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask_image)
     seen = np.all(np.isfinite(tracks.observed), axis=2)
     for k in range(tracks.observed.shape[1]):
         if seen[:, k].sum() < 2:
@@ -133,13 +147,16 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     session = build_session(tracks.observed, poses, names, images, ref, length_unit, (width, height),
                             tracks.point_names, session_dir)
     return Extraction(session, tuple(notes), tracks.candidates, tracks.predicted, tracks.status, tuple(images),
-                      tuple(names))
+                      tuple(names), tracks.dropped)
 
 
-def _track(detector: str, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior):
+def _track(detector: str, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask):
     if detector.startswith(("chessboard:", "charuco:")):
         return track_board(BoardDetector(parse_board(detector)), gray, ref, parse_points_spec(points, board=True),
                            images, poses, length_unit, pixel_noise_px, prior)
+    if detector == "features":
+        spec = parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False)
+        return FeatureTracker(gray, poses, ref, spec, names, images, length_unit, pixel_noise_px, prior, mask).run()
     matchers = {"circles": lambda: CandidateMatcher(CircleDetector(), gray),
                 "crosses": lambda: CandidateMatcher(CrossDetector(), gray),
                 "template": lambda: TemplateMatcher(gray)}

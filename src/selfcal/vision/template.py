@@ -20,7 +20,7 @@ AMBIGUITY_RATIO = 0.95
 
 def extract_patch(image: np.ndarray, centre: np.ndarray, half: int) -> np.ndarray:
     """The ``(2 half + 1)^2`` patch centred (to sub-pixel) on ``centre``."""
-    return cv2.getRectSubPix(image.astype(np.float32), (2 * half + 1, 2 * half + 1), tuple(map(float, centre)))
+    return cv2.getRectSubPix(np.asarray(image, np.float32), (2 * half + 1, 2 * half + 1), tuple(map(float, centre)))
 
 
 def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, affine: np.ndarray | None,
@@ -31,6 +31,7 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
     Parameters
     ----------
     image : numpy.ndarray
+        8-bit or float32 (pass float32 when matching many patches in one image: no conversion each time).
     patch : numpy.ndarray
         Square template centred on the point.
     predicted : numpy.ndarray, shape (2,)
@@ -59,7 +60,7 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
         template = template[half - inner:half + inner + 1, half - inner:half + inner + 1]
     t_half = template.shape[0] // 2
     size = 2 * (search + t_half) + 1
-    window = cv2.getRectSubPix(image.astype(np.float32), (size, size), tuple(map(float, predicted)))
+    window = cv2.getRectSubPix(np.asarray(image, np.float32), (size, size), tuple(map(float, predicted)))
     score = cv2.matchTemplate(window, template, cv2.TM_CCOEFF_NORMED)
     if not np.all(np.isfinite(score)):
         return None, 0.0, TrackStatus.LOST
@@ -86,3 +87,48 @@ def match_template(image: np.ndarray, patch: np.ndarray, predicted: np.ndarray, 
         dy = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) < 0 else 0.0
     position = np.asarray(predicted, float) + np.array([x + dx - search, y + dy - search])
     return position, best, TrackStatus.OK
+
+
+def align_patch(image: np.ndarray, patch: np.ndarray, position: np.ndarray, affine: np.ndarray,
+                search: int) -> tuple[np.ndarray | None, float]:
+    """Sub-pixel position of ``patch``'s centre in ``image``: an affine warp fitted by OpenCV's ECC
+    (``findTransformECC``, enhanced correlation), started at ``position`` with the local linear map ``affine``.
+
+    Parameters
+    ----------
+    image : numpy.ndarray
+        float32.
+    patch : numpy.ndarray, shape (2 h + 1, 2 h + 1)
+        float32, centred on the point.
+    position : numpy.ndarray, shape (2,)
+        Start.
+    affine : numpy.ndarray, shape (2, 2)
+        Reference-image offsets to this image's offsets.
+    search : int
+        How far (pixels) the point may move.
+
+    Returns
+    -------
+    position : numpy.ndarray or None
+        None when ECC does not converge or the point moves more than ``search``.
+    correlation : float
+        ECC's correlation coefficient at the end (1 for a perfect match).
+    """
+    half = patch.shape[0] // 2
+    reach = int(np.ceil(np.abs(affine).sum(axis=1).max() * half)) + search + 3
+    origin = np.floor(position).astype(int) - reach
+    size = 2 * reach + 1
+    window = cv2.getRectSubPix(np.asarray(image, np.float32), (size, size),
+                               (float(origin[0] + reach), float(origin[1] + reach)))
+    warp = np.zeros((2, 3), np.float32)
+    warp[:, :2] = affine
+    warp[:, 2] = (position - origin) - affine @ np.array([half, half])
+    try:
+        correlation, warp = cv2.findTransformECC(patch, window, warp, cv2.MOTION_AFFINE,
+                                                 (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-5), None, 1)
+    except cv2.error:  # did not converge, or a flat patch
+        return None, 0.0
+    found = warp[:, :2] @ np.array([half, half]) + warp[:, 2] + origin
+    if not np.all(np.isfinite(found)) or np.linalg.norm(found - position) > search:
+        return None, float(correlation)
+    return found.astype(float), float(correlation)

@@ -59,6 +59,8 @@ class Tracks:
         The last prediction of every point in every image.
     status : tuple of tuple of TrackStatus
         Per image and point.
+    dropped : tuple of str
+        Tracks dropped as wrong by the last robust solve (natural features).
     """
 
     observed: np.ndarray
@@ -67,6 +69,7 @@ class Tracks:
     candidates: tuple[np.ndarray, ...]
     predicted: np.ndarray | None
     status: tuple[tuple[TrackStatus, ...], ...]
+    dropped: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
