@@ -1,11 +1,12 @@
 """Detection accuracy on rendered images against the true projections (the tables of docs/detection.md).
 
-    python scripts/detection_accuracy.py        # about two minutes
+    python scripts/detection_accuracy.py        # about four minutes
 
 For each detector, at several blur and noise levels, the rich scene's 8 points are rendered at its 11
 stations (88 observations, stickers of 30 mm at 400-600 mm, a textured wall behind) and detected at the
 true point's nearest candidate; the chessboard is a 9 x 6 board of 30 mm squares seen from the same 11
-stations. Bias is the mean error vector's length, spread the RMS of the errors about their mean.
+stations; natural features are 200 tracks on the textured wall alone. Bias is the mean error vector's
+length, spread the RMS of the errors about their mean.
 A second table measures the perspective bias of filled circles (the centre of the imaged ellipse is not
 the image of the circle's centre) against sticker size, and what rings correct of it.
 """
@@ -84,6 +85,39 @@ def errors_board(world, renderer, blur, noise, rng, wall):
     return np.concatenate(errors)
 
 
+def errors_features(world, renderer, blur, noise, rng, wall, subpixel=True):
+    """Natural features on the wall alone: each observation against the true projection of its track's point
+    (triangulated with the true camera, so a track's own offset on the wall is absorbed)."""
+    import tempfile
+    from pathlib import Path
+
+    import cv2
+
+    from selfcal.camera import Distortion, project
+    from selfcal.geometry import invert_transform
+    from selfcal.solvers.triangulation import triangulate_points
+    from selfcal.vision import feature_tracking
+    from selfcal.vision.extract import extract
+
+    with tempfile.TemporaryDirectory() as folder:
+        paths = []
+        for name, T in zip(world.names, world.T_base_flange):
+            paths.append(Path(folder) / f"{name}.png")
+            cv2.imwrite(str(paths[-1]), renderer.render([wall], T @ world.T_flange_camera, blur_px=blur, noise=noise,
+                                                        rng=rng))
+        original = feature_tracking.FeatureTracker.subpixel
+        if not subpixel:  # the keypoints' own positions, to show what the sub-pixel step adds
+            feature_tracking.FeatureTracker.subpixel = lambda self, calibration, points, columns: None
+        try:
+            session = extract(paths, world.T_base_flange, length_unit="mm", detector="features").session
+        finally:
+            feature_tracking.FeatureTracker.subpixel = original
+    T_base_camera = world.T_base_flange @ world.T_flange_camera  # the session keeps the world's order (ref first)
+    points = triangulate_points(world.K, np.zeros(4), T_base_camera, session.points_px)
+    predicted = project(world.K, Distortion(), invert_transform(T_base_camera), points)
+    return (session.points_px - predicted).reshape(-1, 2)
+
+
 def summary(errors):
     errors = errors[np.all(np.isfinite(errors), axis=1)]
     bias = errors.mean(axis=0)
@@ -98,7 +132,8 @@ def main():
     wall = background_card(world, rng)
     print("| detector | blur (px) | noise (gray levels) | bias (px) | spread (px) | largest error (px) | n |")
     print("|---|---|---|---|---|---|---|")
-    for name in ("rings (circles)", "filled dots (circles)", "crosses", "chessboard:9x6", "template (crosses)"):
+    for name in ("rings (circles)", "filled dots (circles)", "crosses", "chessboard:9x6", "template (crosses)",
+                 "features (wall), keypoints only", "features (wall)"):
         for blur, noise in LEVELS:
             if name.startswith("rings"):
                 errors = errors_points(world, renderer, "rings", CircleDetector(), blur, noise, rng, wall)
@@ -108,8 +143,10 @@ def main():
                 errors = errors_points(world, renderer, "crosses", CrossDetector(), blur, noise, rng, wall)
             elif name.startswith("chessboard"):
                 errors = errors_board(world, renderer, blur, noise, rng, wall)
-            else:
+            elif name.startswith("template"):
                 errors = errors_template(world, renderer, blur, noise, rng, wall)
+            else:
+                errors = errors_features(world, renderer, blur, noise, rng, wall, subpixel="only" not in name)
             bias, spread, largest, n = summary(errors)
             print(f"| {name} | {blur} | {noise} | {bias:.3f} | {spread:.3f} | {largest:.2f} | {n} |")
     print()

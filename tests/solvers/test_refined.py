@@ -51,6 +51,28 @@ def test_robot_noise_model_is_exact_without_noise():
     assert_exact(calibration, world)
 
 
+def test_robot_noise_with_a_station_that_sees_no_point():
+    world = random_world(np.random.default_rng(6), n_points=6, n_general=3, skew=False)
+    session = world.to_session()
+    stations = list(session.stations)
+    stations[2] = Station(stations[2].name, stations[2].T_base_flange, np.full_like(stations[2].points_px, np.nan))
+    blind = Session(tuple(stations), session.reference, session.length_unit, session.image_size)
+    calibration = solve("refined", blind, robot_noise=(0.05, 0.01),
+                        prior=Prior(world.K, world.T_flange_camera))  # linear needs the translation seen
+    assert_exact(calibration, world)
+
+
+def test_a_prior_with_distortion_starts_from_it():
+    distortion = {"k1": -0.35, "k2": 0.12}
+    world = random_world(np.random.default_rng(9), n_points=12, n_translations=5, n_general=5,
+                         depth_spread=0.2, skew=False, distortion=distortion)
+    from selfcal.camera import Distortion
+    prior = Prior(world.K * [[1.02], [0.99], [1]], world.T_flange_camera, Distortion.from_dict(distortion))
+    calibration = solve("refined", world.to_session(), distortion="k1k2", prior=prior)
+    assert_exact(calibration, world)
+    assert calibration.fit.iterations < solve("refined", world.to_session(), distortion="k1k2").fit.iterations
+
+
 def test_robust_loss_resists_an_outlier_and_lists_it():
     world = random_world(np.random.default_rng(11), n_points=8, n_translations=5, n_general=4, skew=False)
     rng = np.random.default_rng(0)

@@ -29,7 +29,7 @@ from selfcal.session import Session, Station
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
 
-from helpers import DATA_DIR
+from helpers import DATA_DIR, run_cli
 
 
 def hand_eye_error(calibration, T_reference):
@@ -118,6 +118,29 @@ def test_kuka3_protocol_six_images(kuka3, tmp_path):
     refined = hand_eye_error(calibrate(session, "refined", pixel_noise_px=0.2), park)
     assert refined[0] < paper[0] and refined[1] < paper[1]
     assert refined[0] < 0.5 and refined[1] < 15.0
+
+
+def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
+    # The room only (the board erased): extract with natural features and no other flags, then solve.
+    # "No flags at all" for solve waits on the automatic lens model and robot noise (issue 11).
+    folder = folder_or_skip("rwhe-kuka3-noboard")
+    _, _, _, reference = kuka3
+    out = tmp_path / "room.json"
+    code, stdout, stderr = run_cli("extract", "--images", folder / "*.png", "--poses", folder / "RobotPosesVec.txt",
+                                   "--pose-format", "rowmajor4x4", "--units", "m", "--detector", "features",
+                                   "--out", out)
+    assert code == 0, stderr
+    assert "29 stations, 200 points" in stdout
+    code, stdout, stderr = run_cli("solve", out, "--json", "--distortion", "k1k2", "--robot-noise", "0.5,0.05",
+                                   "--pixel-noise", "0.3")
+    assert code == 0, stderr
+    result = json.loads(stdout)
+    T = np.array(result["T_flange_camera"])
+    park = reference.T_flange_camera["park"]
+    assert rotation_difference_deg(T[:3, :3], park[:3, :3]) < 0.3
+    assert np.linalg.norm(T[:3, 3] * 1000 - park[:3, 3]) < 8.0
+    assert abs(result["intrinsics"]["fu"] / reference.K[0, 0] - 1) < 0.005
+    assert result["verdict"] == "good"
 
 
 @pytest.mark.parametrize("points, robot_noise", [(KUKA_POINTS, (0.5, 0.05)), ("auto:24", (0.5, 0.05))],

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -42,7 +43,7 @@ from selfcal.solvers.triangulation import triangulate_points
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
-from selfcal.vision.tracking import (PointsSpec, Tracks, _calibration_affine, build_session, farthest_point_sampling,
+from selfcal.vision.tracking import (Tracks, _calibration_affine, build_session, farthest_point_sampling,
                                      predict_pixels)
 
 #: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
@@ -105,6 +106,7 @@ class FeatureTracker:
         self.pixel_noise_px, self.prior = pixel_noise_px, prior
         self.size = gray[0].shape[::-1]
         self.notes: list[str] = []
+        cv2.setRNGSeed(0)  # MAGSAC's and FLANN's sampling: the same images give the same tracks
         self.keypoints: list[Keypoints] = [detect_keypoints(image, mask) for image in gray]
         matches = {pair: match_keypoints(self.keypoints[pair[0]], self.keypoints[pair[1]])
                    for pair in station_pairs(poses, ref)}
