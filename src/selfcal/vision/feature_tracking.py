@@ -9,7 +9,7 @@ through the robot's recorded motion:
    yet) wins. Without them, the prior (``--prior-intrinsics``, ``--prior-mount``). Then ``refined`` with a
    Huber loss and ``k1k2`` distortion on the winning tracks.
 2. **Growth.** Every track is triangulated through the current calibration; an observation farther than
-   the gate from its prediction is dropped (the worst first, until the track agrees with itself); every
+   the gate (:func:`gate_of`) from its prediction is dropped (the worst first, until the track agrees with itself); every
    track is predicted in every image that lacks it and takes the keypoint there whose descriptor is
    clearly the nearest to its own; the tracks are calibrated again; until no track grows.
 3. **Sub-pixel.** Each observation is refined against its track's reference patch (at the reference image,
@@ -18,9 +18,9 @@ through the robot's recorded motion:
    does not align (correlation below :data:`MIN_ALIGNMENT`) is dropped.
 4. **Selection.** ``--points auto:N``: the N tracks seen at the most stations (three or more), spread over
    the reference image and in depth (farthest-point sampling).
-5. **Wrong tracks.** A last robust solve of the selection names the observations it weighs down to
-   nothing (residual above :data:`WRONG_PX_FACTOR` times the gate); they are dropped, and a track left at
-   fewer than three stations is dropped and named.
+5. **Wrong tracks.** Robust solves of the selection drop the observations beyond the gate of their
+   residuals (:func:`gate_of`), until none is; a track left at fewer than three stations is dropped and
+   named.
 """
 
 from __future__ import annotations
@@ -63,14 +63,23 @@ PATCH_HALF, SUBPIXEL_SEARCH, MIN_ALIGNMENT = 15, 3, 0.8
 MIN_VIEWS = 3
 #: Default of ``--points`` for this detector.
 DEFAULT_COUNT = 200
-#: Observations of the final robust solve beyond this many gates are wrong.
-WRONG_PX_FACTOR = 1.0
+#: The gate: this many robust standard deviations of the reprojection errors, at least MIN_GATE_PX.
+GATE_SIGMAS, MIN_GATE_PX = 4.0, 3.0
+#: Robust solves of the selection at most, each dropping the observations beyond the gate.
+WRONG_ROUNDS = 3
 
 
 def rough_options(pixel_noise_px: float, prior: Prior | None) -> RefineOptions:
     """The rough calibrations' settings: Huber loss at three times the noise, ``k1k2`` distortion."""
     return RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
                          distortion=DistortionModel.K1K2, prior=prior)
+
+
+def gate_of(error: np.ndarray) -> float:
+    """:data:`GATE_SIGMAS` robust standard deviations of reprojection distances (NaN ignored; the median of
+    a 2-D Gaussian error's length is 1.1774 sigma), at least :data:`MIN_GATE_PX`."""
+    sigma = np.nanmedian(error) / 1.1774 if np.isfinite(error).any() else np.inf
+    return float(max(MIN_GATE_PX, GATE_SIGMAS * sigma))
 
 
 def prior_of(calibration: Calibration) -> Prior:
@@ -207,6 +216,10 @@ class FeatureTracker:
         error[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
         return error, points
 
+    def _gate(self, calibration: Calibration) -> float:
+        """The gate of the tracks the calibration was made from (:func:`gate_of` their reprojection errors)."""
+        return gate_of(self._errors(calibration, self._well_seen(ROUGH_TRACKS))[0])
+
     def clean(self, calibration: Calibration, gate: float) -> np.ndarray:
         """Drop, track by track, the worst observation while it is beyond ``gate``; the points ``(T, 3)``."""
         columns = np.arange(self.observed.shape[1])
@@ -320,22 +333,26 @@ class FeatureTracker:
         spread = np.column_stack([first, scale * np.log(np.maximum(depth, 1e-9) / np.median(depth))])
         return np.sort(best[farthest_point_sampling(spread, count)])
 
-    def drop_wrong(self, calibration: Calibration, columns: np.ndarray, gate: float) -> tuple[np.ndarray, Calibration]:
-        """Step 5: the final robust solve; its wrong observations and the tracks they leave too short dropped."""
-        calibration = self._calibrate(columns, prior_of(calibration))
-        wrong = [(d.station, int(d.point)) for d in calibration.downweighted if d.residual_px > WRONG_PX_FACTOR * gate]
-        if wrong:
-            mask = np.zeros(self.seen.shape, bool)
-            for station, point in wrong:
-                mask[self.names.index(station), point] = True
-            self._forget(mask)
+    def drop_wrong(self, calibration: Calibration, columns: np.ndarray) -> tuple[np.ndarray, Calibration]:
+        """Step 5: robust solves of the selection; observations beyond the gate of their residuals dropped
+        (until none is), and the tracks left at fewer than :data:`MIN_VIEWS` images."""
+        wrong = np.zeros(self.seen.shape, bool)
+        for _ in range(WRONG_ROUNDS):
+            calibration = self._calibrate(columns, prior_of(calibration))
+            predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_base), self.poses)
+            error = np.linalg.norm(predicted - self.observed[:, columns], axis=2)
+            beyond = error > gate_of(error)
+            if not beyond.any():
+                break
+            wrong[:, columns] |= beyond
+            self._forget(wrong)
+            columns = columns[self.seen[:, columns].sum(axis=0) >= 2]
         short = columns[self.seen[:, columns].sum(axis=0) < MIN_VIEWS]
-        if short.size:
-            self.dropped += [str(t) for t in short]
+        self.dropped += [str(t) for t in short]
         kept = columns[self.seen[:, columns].sum(axis=0) >= MIN_VIEWS]
-        if wrong:
-            self.notes.append(f"the robust solve found {len(wrong)} wrong observation(s) of "
-                              f"{len({p for _, p in wrong})} track(s); dropped"
+        if wrong.any():
+            self.notes.append(f"the robust solve found {int(wrong.sum())} wrong observation(s) of "
+                              f"{int(wrong.any(axis=0).sum())} track(s); dropped"
                               + (f", and {short.size} track(s) left at fewer than {MIN_VIEWS} images" if short.size
                                  else ""))
         return kept, calibration
@@ -343,20 +360,19 @@ class FeatureTracker:
     def run(self) -> Tracks:
         """Every step; the tracks, numbered 0..N-1 in the order of their track ids."""
         calibration = self.start()
-        gate = max(3.0, 4.0 * calibration.residuals.rms_px)
         points = self.clean(calibration, START_GATE_PX)
         for _ in range(GROWTH_ROUNDS):
-            added = self.grow(calibration, points, gate)
+            added = self.grow(calibration, points, self._gate(calibration))
             calibration = self._calibrate(self._well_seen(ROUGH_TRACKS), prior_of(calibration))
-            gate = max(3.0, 4.0 * calibration.residuals.rms_px)
+            gate = self._gate(calibration)
             points = self.clean(calibration, gate)
             if added < GROWTH_STOP * self.seen.sum():
                 break
         count = self.spec.count or DEFAULT_COUNT
-        candidates = self.choose(calibration, points, 2 * count)  # sub-pixel work for those that may be kept
+        candidates = self.choose(calibration, points, 3 * count // 2)  # sub-pixel work for those that may be kept
         self.subpixel(calibration, points, candidates)
         points = self.clean(calibration, gate)
-        kept, calibration = self.drop_wrong(calibration, self.choose(calibration, points, count, candidates), gate)
+        kept, calibration = self.drop_wrong(calibration, self.choose(calibration, points, count, candidates))
         if len(kept) < 2:
             raise InputError(f"only {len(kept)} natural feature track(s) are seen at {MIN_VIEWS} or more images and "
                              "agree with the robot's motions; more texture or overlap between the images is needed")

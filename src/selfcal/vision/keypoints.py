@@ -26,6 +26,8 @@ from selfcal.geometry import rotation_difference_deg
 
 #: Keypoints kept per image (the strongest).
 FEATURES_PER_IMAGE = 6000
+#: Largest image side SIFT sees (larger images are reduced for speed: about 2x faster on 2-megapixel images).
+DETECTION_SIZE = 1400
 #: SIFT's contrast threshold (OpenCV's default is 0.04; dark rooms need less).
 CONTRAST_THRESHOLD = 0.01
 #: CLAHE clip limit and tile grid.
@@ -50,14 +52,24 @@ class Keypoints:
 
 def detect_keypoints(image: np.ndarray, mask: np.ndarray | None = None,
                      count: int = FEATURES_PER_IMAGE) -> Keypoints:
-    """SIFT keypoints of an 8-bit gray image after CLAHE; ``mask (H, W)`` uint8, 0 where none may be."""
+    """SIFT keypoints of an 8-bit gray image after CLAHE; ``mask (H, W)`` uint8, 0 where none may be.
+
+    Images larger than :data:`DETECTION_SIZE` are detected at a reduced scale (SIFT doubles its input for
+    its first octave, so the finest keypoints of the full image are still found); positions are in the
+    full image's pixels and the sub-pixel step refines them there.
+    """
     equalised = cv2.createCLAHE(clipLimit=CLAHE_CLIP, tileGridSize=(CLAHE_TILES, CLAHE_TILES)).apply(image)
+    scale = min(1.0, DETECTION_SIZE / max(image.shape))
+    if scale < 1:
+        size = (int(round(image.shape[1] * scale)), int(round(image.shape[0] * scale)))
+        equalised = cv2.resize(equalised, size, interpolation=cv2.INTER_AREA)
+        mask = None if mask is None else cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
     sift = cv2.SIFT_create(nfeatures=count, contrastThreshold=CONTRAST_THRESHOLD)
     found, descriptors = sift.detectAndCompute(equalised, mask)
     if descriptors is None or not found:
         return Keypoints(np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0))
-    return Keypoints(np.array([k.pt for k in found], float), descriptors.astype(np.float32),
-                     np.array([k.size for k in found], float))
+    xy = (np.array([k.pt for k in found], float) + 0.5) / scale - 0.5
+    return Keypoints(xy, descriptors.astype(np.float32), np.array([k.size for k in found], float) / scale)
 
 
 def station_pairs(T_base_flange: np.ndarray, ref: int, per_image: int = PAIRS_PER_IMAGE) -> list[tuple[int, int]]:
@@ -81,7 +93,7 @@ def match_keypoints(a: Keypoints, b: Keypoints) -> tuple[np.ndarray, np.ndarray]
     none = (np.zeros(0, int), np.zeros(0, int))
     if len(a.xy) < MIN_PAIR_MATCHES or len(b.xy) < MIN_PAIR_MATCHES:
         return none
-    matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 32})
+    matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 16})
     pairs = matcher.knnMatch(a.descriptors, b.descriptors, k=2)
     good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
     if len(good) < MIN_PAIR_MATCHES:
