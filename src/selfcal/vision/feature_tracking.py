@@ -43,7 +43,7 @@ from selfcal.solvers.triangulation import triangulate_points
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
-from selfcal.vision.tracking import (Tracks, _calibration_affine, build_session, farthest_point_sampling,
+from selfcal.vision.tracking import (Tracks, calibration_affine, build_session, farthest_point_sampling,
                                      predict_pixels)
 
 #: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
@@ -296,7 +296,7 @@ class FeatureTracker:
             for s in np.flatnonzero(seen[:, t]):
                 if s == a:
                     continue
-                affine = _calibration_affine(calibration, points[t], self.poses[a], self.poses[s])
+                affine = calibration_affine(calibration, points[t], self.poses[a], self.poses[s])
                 position, correlation = (None, 0.0) if affine is None else align_patch(
                     images[s], patch, self.observed[s, t], affine, SUBPIXEL_SEARCH)
                 if position is not None and correlation >= MIN_ALIGNMENT:

@@ -152,7 +152,7 @@ def rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float,
     return rough, predicted
 
 
-def _calibration_affine(calibration: Calibration, point: np.ndarray, T_base_flange_ref: np.ndarray,
+def calibration_affine(calibration: Calibration, point: np.ndarray, T_base_flange_ref: np.ndarray,
                         T_base_flange_station: np.ndarray):
     """Local affine map of a patch, treating it as facing the reference camera at the point's depth."""
     T_base_camera = T_base_flange_ref @ calibration.T_flange_camera
@@ -284,7 +284,7 @@ class TemplateMatcher:
     def near_prediction(self, tracker: Tracker, s: int, rough: Calibration, predicted: np.ndarray,
                         gate: float) -> None:
         poses, ref = tracker.poses, tracker.ref
-        affines = [_calibration_affine(rough, p, poses[ref], poses[s]) if np.all(np.isfinite(p)) else None
+        affines = [calibration_affine(rough, p, poses[ref], poses[s]) if np.all(np.isfinite(p)) else None
                    for p in rough.points_base]
         self._match(tracker, s, predicted, affines, [gate] * tracker.n_points)
 
