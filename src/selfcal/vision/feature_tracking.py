@@ -132,10 +132,10 @@ class FeatureTracker:
     def seen(self) -> np.ndarray:
         return np.all(np.isfinite(self.observed), axis=2)
 
-    def _session(self, columns: np.ndarray, point_names=None) -> Session:
-        names = [str(k) for k in columns] if point_names is None else point_names
+    def _session(self, columns: np.ndarray) -> Session:
+        """The tracks ``columns`` as a session (the reference first), each point named by its track id."""
         return build_session(self.observed[:, columns], self.poses, self.names, self.images, self.ref,
-                             self.length_unit, self.size, names, Path("."))
+                             self.length_unit, self.size, [str(k) for k in columns], Path("."))
 
     def _calibrate(self, columns: np.ndarray, start: Prior | None) -> Calibration:
         return calibrate(self._session(columns), Method.REFINED, rough_options(self.pixel_noise_px, start))
@@ -164,11 +164,10 @@ class FeatureTracker:
         """Step 1: the first calibration, from RANSAC over the tracks with the linear method or from the prior."""
         session = self._session(np.zeros(0, int))
         plan = MotionPlan.of(session)
-        translations = [session.names.index(n) for n in plan.groups()["translations"]]
         if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
             return self._calibrate(*self._ransac_linear(plan))
         if self.prior is None:
-            raise InputError(f"the session has {len(translations)} pure translation(s) and {len(plan.rotating)} "
+            raise InputError(f"the session has {len(plan.translations)} pure translation(s) and {len(plan.rotating)} "
                              "rotating motion(s) from the reference; natural features need three and two to start, "
                              "or a prior (--prior-intrinsics and --prior-mount)")
         return self._calibrate(self._well_seen(ROUGH_TRACKS), self.prior)
@@ -224,8 +223,8 @@ class FeatureTracker:
         """Drop, track by track, the worst observation while it is beyond ``gate``; the points ``(T, 3)``."""
         columns = np.arange(self.observed.shape[1])
         for _ in range(len(self.gray)):
-            error, points = self._errors(calibration, columns)
-            worst = np.nanargmax(np.where(np.isfinite(error), error, -1.0), axis=0)
+            error, _ = self._errors(calibration, columns)
+            worst = np.argmax(np.where(np.isfinite(error), error, -1.0), axis=0)
             bad = np.flatnonzero(error[worst, np.arange(len(columns))] > gate)
             if bad.size == 0:
                 break
@@ -358,7 +357,7 @@ class FeatureTracker:
         return kept, calibration
 
     def run(self) -> Tracks:
-        """Every step; the tracks, numbered 0..N-1 in the order of their track ids."""
+        """Every step; the kept tracks, each point named by its track id."""
         calibration = self.start()
         points = self.clean(calibration, START_GATE_PX)
         for _ in range(GROWTH_ROUNDS):
