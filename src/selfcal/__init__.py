@@ -26,7 +26,7 @@ Options are typed and checked once; bad ones are one-line :class:`InputError` me
 >>> RefineOptions(distortion="k1k3")
 Traceback (most recent call last):
 ...
-selfcal.errors.InputError: unknown distortion model 'k1k3'; use one of none, k1, k1k2, k1k2p1p2
+selfcal.errors.InputError: unknown distortion model 'k1k3'; use one of none, k1, k1k2, k1k2p1p2 or auto (chosen from the data)
 
 A session file on disk goes through :func:`load_session`; :func:`result_to_dict` gives what
 ``selfcal solve --json`` prints.

@@ -109,6 +109,12 @@ class FitReport:
         The distortion model.
     robot_noise : tuple of float or None
         ``(mm, deg)`` of the flange poses, when modelled.
+    distortion_choice : str
+        ``"given"``, or ``"auto"`` when the model was chosen from the data.
+    distortion_scores : dict of str to float or None
+        With ``auto``: each model's information criterion (lower is better).
+    distortion_undetermined : tuple of str
+        With ``auto``: the models left out because the data do not determine their coefficients.
     """
 
     converged: bool
@@ -121,6 +127,9 @@ class FitReport:
     skew: str
     distortion: str
     robot_noise: tuple[float, float] | None
+    distortion_choice: str = "given"
+    distortion_scores: dict[str, float] | None = None
+    distortion_undetermined: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
         """The fields by name, as the result file writes them."""
@@ -128,7 +137,9 @@ class FitReport:
                 "noise_estimate_px": self.noise_estimate_px, "pixel_noise_px": self.pixel_noise_px,
                 "loss": str(self.loss), "loss_scale_px": self.loss_scale_px, "skew": self.skew,
                 "distortion": str(self.distortion),
-                "robot_noise": None if self.robot_noise is None else list(self.robot_noise)}
+                "robot_noise": None if self.robot_noise is None else list(self.robot_noise),
+                "distortion_choice": self.distortion_choice, "distortion_scores": self.distortion_scores,
+                "distortion_undetermined": list(self.distortion_undetermined)}
 
 
 @dataclass(frozen=True)

@@ -121,8 +121,8 @@ def test_kuka3_protocol_six_images(kuka3, tmp_path):
 
 
 def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
-    # The room only (the board erased): extract with natural features and no other flags, then solve.
-    # "No flags at all" for solve waits on the automatic lens model and robot noise (issue 11).
+    # The room only (the board erased): extract with natural features, then solve, no other flags (the lens
+    # model is chosen from the data).
     folder = folder_or_skip("rwhe-kuka3-noboard")
     _, _, _, reference = kuka3
     out = tmp_path / "room.json"
@@ -131,10 +131,10 @@ def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
                                    "--out", out)
     assert code == 0, stderr
     assert "29 stations, 200 points" in stdout
-    code, stdout, stderr = run_cli("solve", out, "--json", "--distortion", "k1k2", "--robot-noise", "0.5,0.05",
-                                   "--pixel-noise", "0.3")
+    code, stdout, stderr = run_cli("solve", out, "--json")
     assert code == 0, stderr
     result = json.loads(stdout)
+    assert result["fit"]["distortion"] == "k1k2" and result["fit"]["distortion_choice"] == "auto"
     T = np.array(result["T_flange_camera"])
     park = reference.T_flange_camera["park"]
     assert rotation_difference_deg(T[:3, :3], park[:3, :3]) < 0.3

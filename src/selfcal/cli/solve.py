@@ -30,8 +30,9 @@ from selfcal.solvers.options import Loss, Method, Options, RefineOptions
               help="Print one selfcal-result/1 JSON object per session, one per line.")
 @click.option("--skew", type=click.Choice(["zero", "free"]), default="zero", show_default=True,
               help="refined: fix the skew at 0 or estimate it.")
-@click.option("--distortion", type=click.Choice(list(DISTORTION_MODELS)), default="none", show_default=True,
-              help="refined: lens distortion coefficients to estimate (OpenCV's model).")
+@click.option("--distortion", type=click.Choice(["auto", *DISTORTION_MODELS]), default="auto", show_default=True,
+              help="refined: lens distortion coefficients to estimate (OpenCV's model); auto: the model the "
+                   "data determine, by an information criterion.")
 @click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,
               help="refined: robust loss.")
 @click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True,

@@ -48,6 +48,13 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
     ]
     for name, value in calibration.intrinsics.as_dict().items():
         lines.append(f"  {name:<6}{value:14.4f}{_se(std, name)}")
+    fit = calibration.fit
+    if fit is not None and fit.distortion_choice == "auto":
+        scores = ", ".join(f"{model} {score:.6g}" for model, score in fit.distortion_scores.items())
+        undetermined = (f"; not determined by the data: {', '.join(fit.distortion_undetermined)}"
+                        if fit.distortion_undetermined else "")
+        lines.append(f"distortion model {fit.distortion}, chosen automatically (information criterion, lower is "
+                     f"better: {scores}{undetermined})")
     if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():

@@ -79,6 +79,10 @@ class Options:
             raise InputError(f"the expected pixel noise must be positive and finite, got {self.pixel_noise_px}")
 
 
+#: ``RefineOptions.distortion`` value: choose the lens model from the data.
+AUTO_DISTORTION = "auto"
+
+
 @dataclass(frozen=True)
 class RefineOptions(Options):
     """The options of method ``refined``.
@@ -87,8 +91,9 @@ class RefineOptions(Options):
     ----------
     skew : bool
         Whether the skew is estimated (else fixed at 0).
-    distortion : DistortionModel
-        Lens distortion coefficients to estimate (OpenCV's model).
+    distortion : DistortionModel or "auto"
+        Lens distortion coefficients to estimate (OpenCV's model), or ``"auto"`` (the default): the model
+        the data support, chosen by :mod:`selfcal.solvers.lens_choice`.
     loss : Loss
         Robust loss; ``loss_scale_px`` is its scale in pixels.
     loss_scale_px : float
@@ -100,7 +105,7 @@ class RefineOptions(Options):
     """
 
     skew: bool = False
-    distortion: DistortionModel = DistortionModel.NONE
+    distortion: DistortionModel | str = AUTO_DISTORTION
     loss: Loss = Loss.LINEAR
     loss_scale_px: float = 1.0
     robot_noise: tuple[float, float] | None = None
@@ -108,7 +113,11 @@ class RefineOptions(Options):
 
     def __post_init__(self):
         super().__post_init__()
-        object.__setattr__(self, "distortion", DistortionModel.parse(self.distortion))
+        if self.distortion != AUTO_DISTORTION:
+            try:
+                object.__setattr__(self, "distortion", DistortionModel.parse(self.distortion))
+            except InputError as error:
+                raise InputError(f"{error} or {AUTO_DISTORTION} (chosen from the data)") from None
         object.__setattr__(self, "loss", Loss.parse(self.loss))
         if not isinstance(self.skew, (bool, np.bool_)):
             raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")

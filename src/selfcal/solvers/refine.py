@@ -22,7 +22,7 @@ from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.normal_equations import reprojection_normal
-from selfcal.solvers.options import Loss, Method, Prior, RefineOptions
+from selfcal.solvers.options import AUTO_DISTORTION, Loss, Method, Prior, RefineOptions
 from selfcal.solvers.plan import points_outside_image
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
@@ -122,8 +122,9 @@ def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, sta
                  for e in np.argsort(-size) if size[e] > 1)
 
 
-def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions = RefineOptions()) -> Calibration:
-    """Calibrate by maximum likelihood on the reprojection error, with standard errors.
+def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) -> Calibration:
+    """Calibrate by maximum likelihood on the reprojection error, with standard errors, for one distortion
+    model (``options.distortion`` not ``"auto"``: :func:`selfcal.solvers.lens_choice.solve_refined_any`).
 
     Parameters
     ----------
@@ -133,9 +134,8 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions = R
     options : RefineOptions
         Skew, distortion model, loss, expected pixel noise, robot noise and prior.
     """
-    if not isinstance(options, RefineOptions):
-        options = RefineOptions(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances,
-                                thresholds=options.thresholds)
+    if options.distortion == AUTO_DISTORTION:
+        raise ValueError("solve_refined fits one distortion model; selfcal.solvers.lens_choice chooses it")
     noise = None
     if options.robot_noise is not None:
         sigma_mm, sigma_deg = options.robot_noise

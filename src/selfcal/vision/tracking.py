@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from selfcal.camera import project
+from selfcal.camera import DistortionModel, project
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import invert_transform
 from selfcal.motions import MotionKind
@@ -142,10 +142,10 @@ def build_session(observed: np.ndarray, poses: np.ndarray, names: list[str], ima
 
 
 def rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float, prior: Prior | None):
-    """A rough calibration (``refined``, Huber loss) of what is matched so far, and every point's predicted
-    pixels at every pose (NaN for points it could not place)."""
+    """A rough calibration (``refined``, Huber loss, no distortion) of what is matched so far, and every point's
+    predicted pixels at every pose (NaN for points it could not place)."""
     options = RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
-                            prior=prior)
+                            distortion=DistortionModel.NONE, prior=prior)
     rough = calibrate(session, Method.REFINED, options)
     predicted = predict_pixels(rough, np.nan_to_num(rough.points_base), poses)
     predicted[:, ~np.all(np.isfinite(rough.points_base), axis=1)] = np.nan

@@ -1,0 +1,78 @@
+"""``distortion="auto"`` (the default of method ``refined``): the lens model chosen from the data.
+
+The candidates ``none``, ``k1``, ``k1k2`` and ``k1k2p1p2`` are refined in turn, each started from the
+previous one's solution. Each is scored by the Bayesian information criterion
+
+    BIC_m = RSS_m / sigma^2 + k_m ln(n),
+
+``RSS_m`` the sum of the squared pixel residuals, ``n`` the image coordinates, ``k_m`` the model's
+coefficients and ``sigma`` the image noise: the larger of the expected pixel noise and the richest
+determined model's estimate, so that neither an optimistic expectation nor exact data lets every small
+improvement count. A model is eligible only when the data determine each of its coefficients
+(``|value| >= DETERMINED x`` its standard error) and its fit converged; of the eligible models the lowest
+BIC wins. The calibration names the chosen model and carries every model's score
+(:attr:`selfcal.result.FitReport.distortion_scores`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from selfcal.camera import DistortionModel
+from selfcal.errors import DegenerateError
+from selfcal.motions import MotionPlan
+from selfcal.result import Calibration
+from selfcal.session import Session
+from selfcal.solvers.options import AUTO_DISTORTION, Options, Prior, RefineOptions
+from selfcal.solvers.refine import solve_refined
+
+#: The models tried, simplest first.
+CANDIDATES = (DistortionModel.NONE, DistortionModel.K1, DistortionModel.K1K2, DistortionModel.K1K2P1P2)
+#: A coefficient counts as determined when its value is at least this many standard errors.
+DETERMINED = 3.0
+
+
+def residual_sum_of_squares(calibration: Calibration) -> tuple[float, int]:
+    """``RSS`` in px^2 and the number of image coordinates of a refined calibration."""
+    n = 2 * calibration.residuals.count
+    return calibration.residuals.rms_px ** 2 * n, n
+
+
+def determined(calibration: Calibration) -> bool:
+    """Whether every free distortion coefficient is at least :data:`DETERMINED` standard errors."""
+    std = calibration.uncertainty.std
+    return all(abs(value) >= DETERMINED * std.get(name, np.inf) for name, value in calibration.distortion.as_dict().items())
+
+
+def solve_refined_any(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
+    """Method ``refined`` with a fixed distortion model, or the model chosen as the module docstring says
+    (plain :class:`Options` get the refined defaults)."""
+    if not isinstance(options, RefineOptions):
+        options = RefineOptions(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances,
+                                thresholds=options.thresholds)
+    if options.distortion != AUTO_DISTORTION:
+        return solve_refined(session, plan, options)
+    fits: list[Calibration] = []
+    start = options.prior
+    for model in CANDIDATES:
+        try:
+            fit = solve_refined(session, plan, dataclasses.replace(options, distortion=model, prior=start))
+        except DegenerateError:
+            if not fits:
+                raise
+            break  # more coefficients than the observations carry
+        fits.append(fit)
+        start = Prior(fit.K, fit.T_flange_camera, fit.distortion)
+    eligible = [fit for fit in fits if fit.fit.converged and determined(fit)] or fits[:1]
+    sigma = max(options.pixel_noise_px, eligible[-1].fit.noise_estimate_px)
+    scores = {}
+    for fit in fits:
+        rss, n = residual_sum_of_squares(fit)
+        scores[str(fit.distortion.model)] = float(rss / sigma ** 2 + len(fit.distortion.model.names) * np.log(n))
+    best = min(eligible, key=lambda fit: scores[str(fit.distortion.model)])
+    undetermined = [str(fit.distortion.model) for fit in fits if fit not in eligible]
+    report = dataclasses.replace(best.fit, distortion_choice="auto", distortion_scores=scores,
+                                 distortion_undetermined=tuple(undetermined))
+    return dataclasses.replace(best, fit=report)

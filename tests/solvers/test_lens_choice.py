@@ -1,0 +1,83 @@
+"""distortion="auto": the lens model chosen from the data, and the report of the choice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from selfcal.sim.world import random_world
+from selfcal.solvers import calibrate
+
+from helpers import assert_exact
+
+TRUE_MODELS = {"none": {}, "k1": {"k1": -0.12}, "k1k2": {"k1": -0.15, "k2": 0.12}}
+
+
+def chosen_model(seed: int, truth: str) -> tuple[str, object]:
+    world = random_world(np.random.default_rng(seed), n_points=20, n_translations=5, n_general=8, depth_spread=0.2,
+                         skew=False, distortion=TRUE_MODELS[truth] or None)
+    session = world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=0.3)
+    calibration = calibrate(session, "refined", pixel_noise_px=0.3)
+    return calibration.fit.distortion, calibration
+
+
+def right_share(truth: str, trials: int) -> float:
+    return float(np.mean([chosen_model(7000 + 10 * t, truth)[0] == truth for t in range(trials)]))
+
+
+@pytest.mark.parametrize("truth", list(TRUE_MODELS))
+def test_the_right_lens_model_is_chosen(truth):
+    assert right_share(truth, 10) >= 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("truth", list(TRUE_MODELS))
+def test_the_right_lens_model_is_chosen_in_nine_of_ten_worlds(truth):
+    assert right_share(truth, 100) >= 0.9
+
+
+def test_exact_data_without_distortion_keep_none_and_report_every_score():
+    world = random_world(np.random.default_rng(5), n_points=8, n_general=3, skew=False)
+    calibration = calibrate(world.to_session(), "refined")
+    assert_exact(calibration, world)
+    fit = calibration.fit
+    assert fit.distortion == "none" and fit.distortion_choice == "auto"
+    assert set(fit.distortion_scores) == {"none", "k1", "k1k2", "k1k2p1p2"}
+    assert min(fit.distortion_scores, key=fit.distortion_scores.get) == "none"
+
+
+def test_a_given_model_is_used_as_given():
+    world = random_world(np.random.default_rng(5), n_points=8, n_general=3, skew=False)
+    calibration = calibrate(world.to_session(), "refined", distortion="k1")
+    assert calibration.fit.distortion == "k1" and calibration.fit.distortion_choice == "given"
+    assert calibration.fit.distortion_scores is None
+
+
+@pytest.mark.slow
+def test_the_choice_costs_under_ten_percent_of_the_oracles_accuracy():
+    from selfcal.lab.montecarlo import errors_of
+
+    chosen, oracle = [], []
+    for t in range(100):
+        seed = 7000 + 10 * t
+        world = random_world(np.random.default_rng(seed), n_points=20, n_translations=5, n_general=8,
+                             depth_spread=0.2, skew=False, distortion=TRUE_MODELS["k1k2"])
+        session = world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=0.3)
+        for out, model in ((chosen, "auto"), (oracle, "k1k2")):
+            calibration = calibrate(session, "refined", pixel_noise_px=0.3, distortion=model)
+            errors = errors_of(calibration.K, calibration.T_flange_camera, world)
+            out.append([errors["rotation_deg"], errors["translation"], errors["fu"]])
+    rms_chosen, rms_oracle = (np.sqrt(np.mean(np.square(e), axis=0)) for e in (chosen, oracle))
+    assert np.all(rms_chosen <= 1.1 * rms_oracle), (rms_chosen, rms_oracle)
+
+
+def test_the_text_report_says_which_model_was_chosen(tmp_path):
+    from helpers import run_cli
+    from selfcal.io.session_file import write_session
+
+    world = random_world(np.random.default_rng(5), n_points=12, n_translations=5, n_general=5, depth_spread=0.2,
+                         skew=False, distortion={"k1": -0.2})
+    write_session(world.to_session(rng=np.random.default_rng(6), image_noise_px=0.2), tmp_path / "s.json")
+    code, stdout, stderr = run_cli("solve", tmp_path / "s.json", "--pixel-noise", "0.2")
+    assert code == 0, stderr
+    assert "distortion model k1, chosen automatically" in stdout
