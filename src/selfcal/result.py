@@ -34,6 +34,7 @@ class WarningKind(StrEnum):
     OUTSIDE_IMAGE = "outside-image"  # image points outside the image
     UNUSED_POINTS = "unused-points"  # points the method could not use
     BEHIND_CAMERA = "behind-camera"  # the solution puts points behind the camera
+    NOISE_NOT_ESTIMATED = "noise-not-estimated"  # robot_noise="auto" could not separate a noise group
     PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
 
 
@@ -115,6 +116,12 @@ class FitReport:
         With ``auto``: each model's information criterion (lower is better).
     distortion_undetermined : tuple of str
         With ``auto``: the models left out because the data do not determine their coefficients.
+    variance_components : dict of str to (float, float) or None
+        With robot noise modelled: each observation group's (``pixel``, ``rotation``, ``position``) weighted
+        squared residuals and redundancy; their ratio is the group's variance factor.
+    noise_estimates : dict of str to float or None
+        With ``robot_noise="auto"``: ``pixel_px``, ``position_mm``, ``rotation_deg`` estimated from the data,
+        and their standard errors (``*_std``).
     """
 
     converged: bool
@@ -130,6 +137,8 @@ class FitReport:
     distortion_choice: str = "given"
     distortion_scores: dict[str, float] | None = None
     distortion_undetermined: tuple[str, ...] = ()
+    variance_components: dict[str, tuple[float, float]] | None = None
+    noise_estimates: dict[str, float] | None = None
 
     def as_dict(self) -> dict:
         """The fields by name, as the result file writes them."""
@@ -139,7 +148,11 @@ class FitReport:
                 "distortion": str(self.distortion),
                 "robot_noise": None if self.robot_noise is None else list(self.robot_noise),
                 "distortion_choice": self.distortion_choice, "distortion_scores": self.distortion_scores,
-                "distortion_undetermined": list(self.distortion_undetermined)}
+                "distortion_undetermined": list(self.distortion_undetermined),
+                "variance_components": None if self.variance_components is None else {
+                    group: {"weighted_squares": squares, "redundancy": redundancy}
+                    for group, (squares, redundancy) in self.variance_components.items()},
+                "noise_estimates": self.noise_estimates}
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,12 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
                         if fit.distortion_undetermined else "")
         lines.append(f"distortion model {fit.distortion}, chosen automatically (information criterion, lower is "
                      f"better: {scores}{undetermined})")
+    if fit is not None and fit.noise_estimates:
+        e = fit.noise_estimates
+        lines.append("noise estimated from the data (variance components): "
+                     + "; ".join(f"{label} {e[key]:.3g}" + (f" +- {e[key + '_std']:.2g}" if e[key + "_std"] else " (not separable: start value)")
+                                 for label, key in (("image px", "pixel_px"), ("flange position mm", "position_mm"),
+                                                    ("flange rotation deg", "rotation_deg"))))
     if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():

@@ -81,6 +81,8 @@ class Options:
 
 #: ``RefineOptions.distortion`` value: choose the lens model from the data.
 AUTO_DISTORTION = "auto"
+#: ``RefineOptions.robot_noise`` value: estimate the image and robot noise from the data.
+AUTO_ROBOT_NOISE = "auto"
 
 
 @dataclass(frozen=True)
@@ -97,9 +99,10 @@ class RefineOptions(Options):
     loss : Loss
         Robust loss; ``loss_scale_px`` is its scale in pixels.
     loss_scale_px : float
-    robot_noise : tuple of float or None
+    robot_noise : tuple of float, "auto" or None
         ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
         pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
+        ``"auto"``: these and the image noise estimated from the data (:mod:`selfcal.solvers.noise_estimation`).
     prior : Prior or None
         Start from these intrinsics and hand-eye transform instead of the linear method.
     """
@@ -108,7 +111,7 @@ class RefineOptions(Options):
     distortion: DistortionModel | str = AUTO_DISTORTION
     loss: Loss = Loss.LINEAR
     loss_scale_px: float = 1.0
-    robot_noise: tuple[float, float] | None = None
+    robot_noise: tuple[float, float] | str | None = None
     prior: Prior | None = None
 
     def __post_init__(self):
@@ -123,7 +126,7 @@ class RefineOptions(Options):
             raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")
         if not 0 < self.loss_scale_px < np.inf:
             raise InputError(f"the loss scale must be positive and finite, got {self.loss_scale_px}")
-        if self.robot_noise is not None:
+        if self.robot_noise is not None and self.robot_noise != AUTO_ROBOT_NOISE:
             sigma_mm, sigma_deg = self.robot_noise
             if not (0 < sigma_mm < np.inf and 0 < sigma_deg < np.inf):
                 raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), got "

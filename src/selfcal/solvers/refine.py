@@ -11,6 +11,8 @@ Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from selfcal.camera import Distortion, Intrinsics
@@ -122,6 +124,25 @@ def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, sta
                  for e in np.argsort(-size) if size[e] > 1)
 
 
+def _variance_components(model: ReprojectionModel, fit) -> dict[str, tuple[float, float]]:
+    """Each observation group's weighted squared residuals and redundancy (Förstner): ``pixel``, ``rotation``
+    and ``position`` (the pose priors). The redundancy of a prior row is ``1 - w [N^-1]_ii``; the pixels get
+    the rest of the total redundancy."""
+    r = model.residuals(fit.x)
+    n_pixel = 2 * model.obs.station.size
+    prior = r[n_pixel:].reshape(-1, 6)
+    camera, _ = fit.normal.camera_covariance()
+    S = model.n_stations
+    pose_variance = np.diagonal(camera)[model.n_calibration:].reshape(S, 6)
+    sigma_t, sigma_r = model.spec.robot_noise
+    hat = pose_variance / np.array([sigma_r] * 3 + [sigma_t] * 3) ** 2
+    redundancy_rotation, redundancy_position = 3 * S - hat[:, :3].sum(), 3 * S - hat[:, 3:].sum()
+    total = n_pixel + 6 * S - model.size
+    return {"pixel": (float(np.sum(r[:n_pixel] ** 2)), float(total - redundancy_rotation - redundancy_position)),
+            "rotation": (float(np.sum(prior[:, :3] ** 2)), float(redundancy_rotation)),
+            "position": (float(np.sum(prior[:, 3:] ** 2)), float(redundancy_position))}
+
+
 def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) -> Calibration:
     """Calibrate by maximum likelihood on the reprojection error, with standard errors, for one distortion
     model (``options.distortion`` not ``"auto"``: :func:`selfcal.solvers.lens_choice.solve_refined_any`).
@@ -165,6 +186,8 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) ->
                        loss_scale_px=options.loss_scale_px, skew="free" if options.skew else "zero",
                        distortion=str(options.distortion),
                        robot_noise=None if options.robot_noise is None else tuple(options.robot_noise))
+    if noise:
+        report = dataclasses.replace(report, variance_components=_variance_components(model, fit))
     return Calibration(
         method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),

@@ -1,0 +1,79 @@
+"""robot_noise="auto": the image and pose noise estimated from the data (variance components)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from selfcal.result import WarningKind
+from selfcal.sim.world import random_world
+from selfcal.solvers import calibrate
+from selfcal.solvers.options import Prior
+
+from helpers import run_cli
+
+
+def estimate(seed: int, pixel: float, mm: float, deg: float, n_general: int = 16):
+    world = random_world(np.random.default_rng(seed), n_points=15, n_translations=8, n_general=n_general,
+                         depth_spread=0.2, skew=False)
+    session = world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=pixel, motion_noise_mm=mm,
+                               rotation_noise_deg=deg)
+    # a prior start: with rotation noise no recorded translation is pure
+    return world, session, calibrate(session, "refined", robot_noise="auto", pixel_noise_px=1.0,
+                                     prior=Prior(world.K, world.T_flange_camera))
+
+
+def relative_errors(trials: int, pixel: float, mm: float, deg: float) -> np.ndarray:
+    out = []
+    for t in range(trials):
+        e = estimate(300 + 10 * t, pixel, mm, deg)[2].fit.noise_estimates
+        out.append([e["pixel_px"] / pixel - 1, e["position_mm"] / mm - 1, e["rotation_deg"] / deg - 1])
+    return np.abs(np.array(out))
+
+
+def test_the_noise_of_image_and_robot_is_estimated():
+    errors = relative_errors(6, 0.3, 0.5, 0.05)
+    assert np.all(np.median(errors, axis=0) < 0.15), errors
+
+
+@pytest.mark.slow
+def test_nine_in_ten_estimates_are_within_a_quarter_of_the_truth():
+    # Measured and not yet met: at 1 px image noise, 0.2 mm and 0.1 deg, only 14 % of the position estimates
+    # are within 25 % (the position share is small next to the image noise); image 100 %, rotation 99 %.
+    errors = relative_errors(100, 0.3, 0.5, 0.05)
+    assert np.all(np.mean(errors < 0.25, axis=0) >= 0.9), np.mean(errors < 0.25, axis=0)
+
+
+def test_the_estimates_come_with_standard_errors_and_in_the_text_report(tmp_path):
+    world, session, calibration = estimate(11, 0.3, 0.5, 0.05)
+    e = calibration.fit.noise_estimates
+    assert all(e[f"{k}_std"] > 0 for k in ("pixel_px", "position_mm", "rotation_deg"))
+    from selfcal.io.session_file import write_session
+
+    write_session(session, tmp_path / "s.json")
+    code, stdout, stderr = run_cli("solve", tmp_path / "s.json", "--robot-noise", "auto",
+                                   "--prior-intrinsics", ",".join(str(world.K[i, j]) for i, j in ((0, 0), (1, 1), (0, 2), (1, 2))),
+                                   "--prior-mount", "xyz_rotvec:" + ",".join(map(str, _xyz_rotvec(world.T_flange_camera))))
+    assert code == 0, stderr
+    assert "noise estimated from the data" in stdout and "flange position mm" in stdout
+
+
+def test_too_few_stations_keep_the_start_value_and_say_so():
+    world = random_world(np.random.default_rng(21), n_points=3, n_translations=3, n_general=2, depth_spread=0.2,
+                         skew=False)
+    session = world.to_session(rng=np.random.default_rng(22), image_noise_px=0.3, motion_noise_mm=0.5,
+                               rotation_noise_deg=0.05)
+    calibration = calibrate(session, "refined", robot_noise="auto", distortion="none",
+                            prior=Prior(world.K, world.T_flange_camera))
+    estimates = calibration.fit.noise_estimates
+    assert (estimates["position_mm"], estimates["rotation_deg"]) == (0.5, 0.05)  # the start values
+    assert estimates["position_mm_std"] is None and estimates["rotation_deg_std"] is None
+    assert estimates["pixel_px_std"] > 0
+    assert any(w.kind == WarningKind.NOISE_NOT_ESTIMATED and "position, rotation" in w.message
+               for w in calibration.warnings)
+
+
+def _xyz_rotvec(T):
+    from scipy.spatial.transform import Rotation
+
+    return [*T[:3, 3], *Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)]
