@@ -30,6 +30,15 @@ def _se(std: dict | None, name: str, scale: float = 1.0) -> str:
     return f"  +- {std[name] * scale:.3g}"
 
 
+def _noise_estimates(estimates: dict) -> str:
+    parts = []
+    for label, key in (("image px", "pixel_px"), ("flange position mm", "position_mm"),
+                       ("flange rotation deg", "rotation_deg")):
+        std = estimates[f"{key}_std"]
+        parts.append(f"{label} {estimates[key]:.3g}" + (f" +- {std:.2g}" if std else " (not separable: start value)"))
+    return "; ".join(parts)
+
+
 def format_calibration(calibration: Calibration, *, session: str) -> str:
     """A readable table of one calibration: values with standard errors, residuals, verdict, warnings."""
     unit = calibration.length_unit
@@ -56,11 +65,7 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
         lines.append(f"distortion model {fit.distortion}, chosen automatically (information criterion, lower is "
                      f"better: {scores}{undetermined})")
     if fit is not None and fit.noise_estimates:
-        e = fit.noise_estimates
-        lines.append("noise estimated from the data (variance components): "
-                     + "; ".join(f"{label} {e[key]:.3g}" + (f" +- {e[key + '_std']:.2g}" if e[key + "_std"] else " (not separable: start value)")
-                                 for label, key in (("image px", "pixel_px"), ("flange position mm", "position_mm"),
-                                                    ("flange rotation deg", "rotation_deg"))))
+        lines.append("noise estimated from the data (variance components): " + _noise_estimates(fit.noise_estimates))
     if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():

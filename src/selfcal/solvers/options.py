@@ -127,9 +127,14 @@ class RefineOptions(Options):
         if not 0 < self.loss_scale_px < np.inf:
             raise InputError(f"the loss scale must be positive and finite, got {self.loss_scale_px}")
         if self.robot_noise is not None and self.robot_noise != AUTO_ROBOT_NOISE:
-            sigma_mm, sigma_deg = self.robot_noise
+            try:
+                if isinstance(self.robot_noise, str):
+                    raise ValueError(self.robot_noise)
+                sigma_mm, sigma_deg = (float(v) for v in self.robot_noise)
+            except (TypeError, ValueError):
+                sigma_mm = sigma_deg = np.nan
             if not (0 < sigma_mm < np.inf and 0 < sigma_deg < np.inf):
-                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), got "
+                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg) or {AUTO_ROBOT_NOISE}, got "
                                  f"{self.robot_noise}")
 
 
