@@ -77,3 +77,12 @@ def _xyz_rotvec(T):
     from scipy.spatial.transform import Rotation
 
     return [*T[:3, 3], *Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)]
+
+
+@pytest.mark.parametrize("value", ["12", "bogus", (1.0,), (0.5, "x"), (-1.0, 0.05)])
+def test_a_robot_noise_that_is_not_two_positive_numbers_or_auto_is_refused(value):
+    from selfcal.errors import InputError
+    from selfcal.solvers.options import RefineOptions
+
+    with pytest.raises(InputError, match="or auto"):
+        RefineOptions(robot_noise=value)
