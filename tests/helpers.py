@@ -46,6 +46,18 @@ def relative_errors(calibration, world: World, length_scale=1.0):
     return K_err, R_err, t_err
 
 
+def assert_within_standard_errors(calibration, world: World, k: float):
+    """Every intrinsic (skew aside) and every hand-eye component within ``k`` reported standard errors of the
+    world's truth."""
+    from selfcal.lab.montecarlo import errors_of
+
+    errors = errors_of(calibration.K, calibration.T_flange_camera, world)
+    std = calibration.uncertainty.std
+    for name in ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
+                 "translation_y", "translation_z"):
+        assert abs(errors[name]) < k * std[name], (name, errors[name], std[name])
+
+
 def assert_exact(calibration, world, length_scale=1.0, tol=1e-8):
     K_err, R_err, t_err = relative_errors(calibration, world, length_scale)
     assert K_err < tol and R_err < tol and t_err < tol, (K_err, R_err, t_err)

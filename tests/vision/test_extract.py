@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
 pytestmark = pytest.mark.needs_cv2
 
-from helpers import run_cli as run, write_pose_csv
+from helpers import assert_within_standard_errors, run_cli as run, write_pose_csv
 from selfcal.errors import InputError
 from selfcal.vision.extract import extract
 from selfcal.geometry import make_transform
@@ -50,11 +50,7 @@ def test_render_extract_solve_recovers_the_truth_within_the_predicted_error(rend
     assert np.sqrt(np.nanmean(error**2)) < 0.15
     assert np.isfinite(error).all(axis=2).mean() > 0.95
     calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.1)
-    errors = errors_of(calibration.K, calibration.T_flange_camera, WORLD)
-    std = calibration.uncertainty.std
-    for name in ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
-                 "translation_y", "translation_z"):
-        assert abs(errors[name]) < 4 * std[name], (name, errors[name], std[name])
+    assert_within_standard_errors(calibration, WORLD, 4)
     assert calibration.verdict == "good"
 
 

@@ -14,13 +14,12 @@ import pytest
 cv2 = pytest.importorskip("cv2", reason="OpenCV is not installed (pip install opencv-python-headless)")
 pytestmark = pytest.mark.needs_cv2
 
-from helpers import run_cli as run
+from helpers import assert_within_standard_errors, run_cli as run
 from selfcal.camera import Distortion, project
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.io.pose_files import natural_key
 from selfcal.io.session_file import load_session
-from selfcal.lab.montecarlo import errors_of
 from selfcal.sim.render import background_card, render_world
 from selfcal.sim.scenes import rich_world
 from selfcal.solvers import calibrate
@@ -64,11 +63,7 @@ def test_a_textured_wall_calibrates_within_three_standard_errors(wall):
     # the right physical points, to a tenth of a pixel per coordinate
     assert np.sqrt(np.nanmean(spread**2)) < 0.2 and np.nanquantile(spread, 0.99) < 0.6
     calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.1)
-    errors = errors_of(calibration.K, calibration.T_flange_camera, WORLD)
-    std = calibration.uncertainty.std
-    for name in ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
-                 "translation_y", "translation_z"):
-        assert abs(errors[name]) < 3 * std[name], (name, errors[name], std[name])
+    assert_within_standard_errors(calibration, WORLD, 3)
     assert calibration.verdict == "good"
 
 

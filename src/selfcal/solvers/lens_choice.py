@@ -65,14 +65,16 @@ def solve_refined_any(session: Session, plan: MotionPlan, options: Options = Ref
             break  # more coefficients than the observations carry
         fits.append(fit)
         start = Prior(fit.K, fit.T_flange_camera, fit.distortion)
-    eligible = [fit for fit in fits if fit.fit.converged and determined(fit)] or fits[:1]
+    ok = [fit.fit.converged and determined(fit) for fit in fits]
+    ok[0] = ok[0] or not any(ok)  # the simplest model when none is determined
+    eligible = [fit for fit, good in zip(fits, ok) if good]
     sigma = max(options.pixel_noise_px, eligible[-1].fit.noise_estimate_px)
     scores = {}
     for fit in fits:
         rss, n = residual_sum_of_squares(fit)
         scores[str(fit.distortion.model)] = float(rss / sigma ** 2 + len(fit.distortion.model.names) * np.log(n))
     best = min(eligible, key=lambda fit: scores[str(fit.distortion.model)])
-    undetermined = [str(fit.distortion.model) for fit in fits if fit not in eligible]
+    undetermined = [str(fit.distortion.model) for fit, good in zip(fits, ok) if not good]
     report = dataclasses.replace(best.fit, distortion_choice="auto", distortion_scores=scores,
                                  distortion_undetermined=tuple(undetermined))
     return dataclasses.replace(best, fit=report)

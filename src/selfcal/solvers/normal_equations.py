@@ -68,6 +68,7 @@ class BlockNormal:
         self.scale_c, self.scale_p = scale_c, scale_p
         self.scale = self._to_x(scale_c, scale_p)
         self.gradient = self._to_x(self.g_c, self.g_p)
+        self._camera_covariance: tuple[np.ndarray, float] | None = None
 
     def _to_x(self, camera: np.ndarray, points: np.ndarray) -> np.ndarray:
         out = np.empty(self.size)
@@ -104,7 +105,12 @@ class BlockNormal:
     def camera_covariance(self) -> tuple[np.ndarray, float]:
         """The inverse of the normal matrix on the camera side, ``(C, C)`` unscaled, and the condition number
         of the column-scaled reduced (camera) system; NaN and infinity when the data do not determine every
-        parameter."""
+        parameter. Computed once (the standard errors and the variance components both read it)."""
+        if self._camera_covariance is None:
+            self._camera_covariance = self._invert_camera_side()
+        return self._camera_covariance
+
+    def _invert_camera_side(self) -> tuple[np.ndarray, float]:
         C = len(self.camera_index)
         point_eigenvalues = np.linalg.eigvalsh(self.V)
         if point_eigenvalues.size and np.any(point_eigenvalues[:, 0] <= SINGULAR_RCOND * point_eigenvalues[:, -1]):

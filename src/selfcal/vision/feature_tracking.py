@@ -38,13 +38,13 @@ from selfcal.result import Calibration
 from selfcal.session import Session
 from selfcal.solvers import calibrate
 from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.options import Loss, Method, Options, Prior, RefineOptions
+from selfcal.solvers.options import Method, Options, Prior
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
-from selfcal.vision.tracking import (Tracks, calibration_affine, build_session, farthest_point_sampling,
-                                     predict_pixels)
+from selfcal.vision.tracking import (Tracks, build_session, calibration_affine, farthest_point_sampling,
+                                     predict_pixels, rough_options)
 
 #: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
 START_SAMPLE, START_ITERATIONS, START_GATE_PX = 5, 150, 15.0
@@ -67,12 +67,6 @@ DEFAULT_COUNT = 200
 GATE_SIGMAS, MIN_GATE_PX = 4.0, 3.0
 #: Robust solves of the selection at most, each dropping the observations beyond the gate.
 WRONG_ROUNDS = 3
-
-
-def rough_options(pixel_noise_px: float, prior: Prior | None) -> RefineOptions:
-    """The rough calibrations' settings: Huber loss at three times the noise, ``k1k2`` distortion."""
-    return RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
-                         distortion=DistortionModel.K1K2, prior=prior)
 
 
 def gate_of(error: np.ndarray) -> float:
@@ -138,7 +132,8 @@ class FeatureTracker:
                              self.length_unit, self.size, [str(k) for k in columns], Path("."))
 
     def _calibrate(self, columns: np.ndarray, start: Prior | None) -> Calibration:
-        return calibrate(self._session(columns), Method.REFINED, rough_options(self.pixel_noise_px, start))
+        return calibrate(self._session(columns), Method.REFINED,
+                         rough_options(self.pixel_noise_px, start, DistortionModel.K1K2))
 
     def _forget(self, mask: np.ndarray) -> None:
         """Drop the observations where ``mask (S, T)`` is set."""
@@ -151,12 +146,16 @@ class FeatureTracker:
         seen = self.seen
         if columns is None:
             columns = np.flatnonzero(seen.sum(axis=0) >= MIN_VIEWS)
+        return self._most_seen(columns, count, lambda best: self.observed[np.argmax(seen[:, best], axis=0), best])
+
+    def _most_seen(self, columns: np.ndarray, count: int, spread_of) -> np.ndarray:
+        """Of ``columns``, ``count`` tracks: those seen at the most stations, then the best spread in the
+        coordinates ``spread_of(best) (B, D)`` (farthest-point sampling); all of them when no more."""
         if len(columns) <= count:
             return columns
-        views = seen[:, columns].sum(axis=0)
-        best = columns[views >= np.sort(views)[::-1][min(count, len(views)) - 1]]
-        first = self.observed[np.argmax(seen[:, best], axis=0), best]
-        return np.sort(best[farthest_point_sampling(first, count)])
+        views = self.seen[:, columns].sum(axis=0)
+        best = columns[views >= np.sort(views)[::-1][count - 1]]
+        return np.sort(best[farthest_point_sampling(spread_of(best), count)])
 
     # -- steps ----------------------------------------------------------------------------------------------
 
@@ -234,7 +233,7 @@ class FeatureTracker:
         return points
 
     def _forget_pairs(self, stations: np.ndarray, columns: np.ndarray) -> None:
-        mask = np.zeros(self.seen.shape, bool)
+        mask = np.zeros(self.keypoint.shape, bool)
         mask[stations, columns] = True
         self._forget(mask)
 
@@ -321,21 +320,21 @@ class FeatureTracker:
                                      f"({u:g}, {v:g}) seen at {MIN_VIEWS} or more images")
                 chosen.append(int(at_ref[np.argmin(d)]))
             return np.array(chosen)
-        if len(usable) <= count:
-            return usable
-        views = seen[:, usable].sum(axis=0)
-        best = usable[views >= np.sort(views)[::-1][count - 1]]
-        first = self.observed[self._anchors()[best], best]
-        T_camera_base = np.linalg.inv(self.poses[self._anchors()[best]] @ calibration.T_flange_camera)
-        depth = np.einsum("tij,tj->ti", T_camera_base[:, :3], np.column_stack([points[best], np.ones(len(best))]))[:, 2]
-        scale = max(self.size)
-        spread = np.column_stack([first, scale * np.log(np.maximum(depth, 1e-9) / np.median(depth))])
-        return np.sort(best[farthest_point_sampling(spread, count)])
+        return self._most_seen(usable, count, lambda best: self._image_and_depth(calibration, points, best))
+
+    def _image_and_depth(self, calibration: Calibration, points: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """Each track's anchor pixel and its log depth there, scaled to the image size: ``(len(columns), 3)``."""
+        anchor = self._anchors()[columns]
+        T_camera_base = np.linalg.inv(self.poses[anchor] @ calibration.T_flange_camera)
+        homogeneous = np.column_stack([points[columns], np.ones(len(columns))])
+        depth = np.einsum("tij,tj->ti", T_camera_base[:, :3], homogeneous)[:, 2]
+        log_depth = np.log(np.maximum(depth, 1e-9) / np.median(depth))
+        return np.column_stack([self.observed[anchor, columns], max(self.size) * log_depth])
 
     def drop_wrong(self, calibration: Calibration, columns: np.ndarray) -> tuple[np.ndarray, Calibration]:
         """Step 5: robust solves of the selection; observations beyond the gate of their residuals dropped
         (until none is), and the tracks left at fewer than :data:`MIN_VIEWS` images."""
-        wrong = np.zeros(self.seen.shape, bool)
+        wrong = np.zeros(self.keypoint.shape, bool)
         for _ in range(WRONG_ROUNDS):
             calibration = self._calibrate(columns, prior_of(calibration))
             predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_base), self.poses)
@@ -346,9 +345,9 @@ class FeatureTracker:
             wrong[:, columns] |= beyond
             self._forget(wrong)
             columns = columns[self.seen[:, columns].sum(axis=0) >= 2]
-        short = columns[self.seen[:, columns].sum(axis=0) < MIN_VIEWS]
+        enough = self.seen[:, columns].sum(axis=0) >= MIN_VIEWS
+        short, kept = columns[~enough], columns[enough]
         self.dropped += [str(t) for t in short]
-        kept = columns[self.seen[:, columns].sum(axis=0) >= MIN_VIEWS]
         if wrong.any():
             self.notes.append(f"the robust solve found {int(wrong.sum())} wrong observation(s) of "
                               f"{int(wrong.any(axis=0).sum())} track(s); dropped"

@@ -141,12 +141,17 @@ def build_session(observed: np.ndarray, poses: np.ndarray, names: list[str], ima
                                names=[names[s] for s in order], point_names=tuple(point_names), images=relative)
 
 
+def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: DistortionModel) -> RefineOptions:
+    """The settings of the trackers' rough calibrations: ``refined`` with a Huber loss at three times the
+    expected noise (at least 1 px), a fixed lens model, from ``prior`` if given."""
+    return RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
+                         distortion=distortion, prior=prior)
+
+
 def rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float, prior: Prior | None):
     """A rough calibration (``refined``, Huber loss, no distortion) of what is matched so far, and every point's
     predicted pixels at every pose (NaN for points it could not place)."""
-    options = RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
-                            distortion=DistortionModel.NONE, prior=prior)
-    rough = calibrate(session, Method.REFINED, options)
+    rough = calibrate(session, Method.REFINED, rough_options(pixel_noise_px, prior, DistortionModel.NONE))
     predicted = predict_pixels(rough, np.nan_to_num(rough.points_base), poses)
     predicted[:, ~np.all(np.isfinite(rough.points_base), axis=1)] = np.nan
     return rough, predicted
