@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from threadpoolctl import threadpool_limits
+
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session
@@ -55,7 +57,10 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
     elif values:
         options = replace(options, **values)
     plan = MotionPlan.of(session, options.tolerances)
-    calibration = METHODS[method](session, plan, options)
+    # The systems solved are small (the points eliminated): a multi-threaded BLAS spends more time waking its
+    # threads than working on them (a 186 x 186 Cholesky: 1.2 ms on two threads, 0.17 ms on one).
+    with threadpool_limits(1, user_api="blas"):
+        calibration = METHODS[method](session, plan, options)
     if calibration.residuals is None:
         residuals, points_base = evaluate_residuals(session, calibration)
         calibration = replace(calibration, residuals=residuals, points_base=points_base)
