@@ -67,7 +67,8 @@ def main():
                                            motion_noise_mm=position_noise, rotation_noise_deg=rotation_noise)
         session = world.session_of(points[0], poses[0])
         two = subset(session, (0, 53))
-        refined = RefineOptions(skew=True, pixel_noise_px=image_noise, tolerances=VS_OPENCV_TOLERANCES)
+        refined = RefineOptions(skew=True, pixel_noise_px=image_noise, tolerances=VS_OPENCV_TOLERANCES,
+                                distortion="none", robot_noise=None)
         cells = [median_ms(lambda: method_alone("sun2017", two, LINEAR), args.repeat),
                  median_ms(lambda: method_alone("linear", two, LINEAR), args.repeat),
                  median_ms(lambda: method_alone("refined", two, refined), args.repeat),

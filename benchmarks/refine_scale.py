@@ -84,7 +84,8 @@ def sparse_jacobian(model: ReprojectionModel, x: np.ndarray):
 def scipy_trf(session, options, *, sparse: bool):
     """scipy's trust-region solver on the same model and start: dense (the robust path refined had before)
     or with a sparse Jacobian and LSMR."""
-    linear = solve_refined(session, MotionPlan.of(session), RefineOptions(pixel_noise_px=0.3))
+    linear = solve_refined(session, MotionPlan.of(session), RefineOptions(pixel_noise_px=0.3, distortion="none",
+                                                                          robot_noise=None))
     K0, T0 = linear.K.copy(), linear.T_flange_camera
     points0 = triangulate_points(K0, np.zeros(4), session.T_base_flange @ T0, session.points_px)
     spec = ModelSpec(distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
@@ -103,7 +104,7 @@ def main():
     parser.add_argument("--points", default="2,10,50,100,200,500")
     parser.add_argument("--stations", default="6,30,60")
     args = parser.parse_args()
-    cases = {"plain": RefineOptions(pixel_noise_px=0.3),
+    cases = {"plain": RefineOptions(pixel_noise_px=0.3, distortion="none", robot_noise=None),
              "huber+k1k2+robot": RefineOptions(pixel_noise_px=0.3, loss="huber", distortion="k1k2",
                                                robot_noise=(0.05, 0.01))}
     print("| points | stations | observations | selfcal plain: s, MB | selfcal huber+k1k2+robot: s, MB | "

@@ -88,6 +88,33 @@ class Uncertainty:
 
 
 @dataclass(frozen=True)
+class ResidualStructure:
+    """Structure in a refined fit's image residuals (:mod:`selfcal.solvers.residual_structure`).
+
+    Attributes
+    ----------
+    radial_px : float
+        The fitted radial trend at the largest observed distance from the principal point.
+    radial_f : float
+        Its F statistic (2 and ``M - 2`` degrees of freedom; about 1 without a trend).
+    station_offset_px : float
+        RMS of the stations' mean residual vectors (one coordinate).
+    station_f : float
+        Its F statistic (about 1 without per-station offsets; NaN with fewer than two stations of two
+        observations).
+    """
+
+    radial_px: float
+    radial_f: float
+    station_offset_px: float
+    station_f: float
+
+    def as_dict(self) -> dict:
+        return {"radial_px": self.radial_px, "radial_f": self.radial_f,
+                "station_offset_px": self.station_offset_px, "station_f": self.station_f}
+
+
+@dataclass(frozen=True)
 class FitReport:
     """Facts about a refinement (method ``refined``).
 
@@ -119,9 +146,13 @@ class FitReport:
     variance_components : dict of str to (float, float) or None
         With robot noise modelled: each observation group's (``pixel``, ``rotation``, ``position``) weighted
         squared residuals and redundancy; their ratio is the group's variance factor.
-    noise_estimates : dict of str to float or None
+    noise_estimates : dict or None
         With ``robot_noise="auto"``: ``pixel_px``, ``position_mm``, ``rotation_deg`` estimated from the data,
-        and their standard errors (``*_std``).
+        their standard errors (``*_std``; None where not estimated), and ``not_separable``, the groups kept at
+        their start value.
+    structure : ResidualStructure or None
+        Structure in the image residuals that the model lacks (a radial trend, per-station offsets), for
+        the verdict (:mod:`selfcal.solvers.residual_structure`).
     """
 
     converged: bool
@@ -139,6 +170,27 @@ class FitReport:
     distortion_undetermined: tuple[str, ...] = ()
     variance_components: dict[str, tuple[float, float]] | None = None
     noise_estimates: dict[str, float] | None = None
+    structure: ResidualStructure | None = None
+
+    def automatic_settings(self) -> tuple[str, ...]:
+        """One line for each setting chosen from the data, saying what was chosen and why."""
+        lines = []
+        if self.distortion_choice == "auto":
+            scores = ", ".join(f"{model} {score:.6g}" for model, score in self.distortion_scores.items())
+            undetermined = (f"; not determined by the data: {', '.join(self.distortion_undetermined)}"
+                            if self.distortion_undetermined else "")
+            lines.append(f"distortion model {self.distortion}, chosen automatically: the lowest information "
+                         f"criterion of the models the data determine ({scores}{undetermined})")
+        if self.noise_estimates:
+            estimates, parts = self.noise_estimates, []
+            for label, key, group in (("image px", "pixel_px", "pixel"), ("flange position mm", "position_mm", "position"),
+                                      ("flange rotation deg", "rotation_deg", "rotation")):
+                std = estimates[f"{key}_std"]
+                how = (f" +- {std:.2g}" if std else " (not separable: the start value)"
+                       if group in estimates["not_separable"] else " (at its floor: the data show less)")
+                parts.append(f"{label} {estimates[key]:.3g}{how}")
+            lines.append("noise estimated from the data (variance components): " + "; ".join(parts))
+        return tuple(lines)
 
     def as_dict(self) -> dict:
         """The fields by name, as the result file writes them."""
@@ -152,7 +204,9 @@ class FitReport:
                 "variance_components": None if self.variance_components is None else {
                     group: {"weighted_squares": squares, "redundancy": redundancy}
                     for group, (squares, redundancy) in self.variance_components.items()},
-                "noise_estimates": self.noise_estimates}
+                "noise_estimates": self.noise_estimates,
+                "structure": None if self.structure is None else self.structure.as_dict(),
+                "automatic_settings": list(self.automatic_settings())}
 
 
 @dataclass(frozen=True)

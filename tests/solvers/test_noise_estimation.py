@@ -84,5 +84,53 @@ def test_a_robot_noise_that_is_not_two_positive_numbers_or_auto_is_refused(value
     from selfcal.errors import InputError
     from selfcal.solvers.options import RefineOptions
 
-    with pytest.raises(InputError, match="or auto"):
+    with pytest.raises(InputError, match="auto or none"):
         RefineOptions(robot_noise=value)
+
+
+COVERED = ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
+           "translation_y", "translation_z")
+
+
+@pytest.mark.slow
+def test_standard_errors_stay_calibrated_with_the_noise_estimated():
+    # The default settings (noise estimated, here with the lens model given): each parameter within one
+    # reported standard error in 60-76 % of the trials (68 % for a calibrated Gaussian error; 100 trials).
+    from selfcal.lab.montecarlo import errors_of
+
+    inside = []
+    for t in range(100):
+        world, session, calibration = estimate(500 + 10 * t, 0.3, 0.5, 0.05)
+        errors, std = errors_of(calibration.K, calibration.T_flange_camera, world), calibration.uncertainty.std
+        inside.append([abs(errors[name]) < std[name] for name in COVERED])
+    share = np.mean(inside, axis=0)
+    assert np.all((0.6 <= share) & (share <= 0.76)), dict(zip(COVERED, share))
+
+
+def test_stated_robot_noise_far_from_the_data_makes_the_verdict_poor():
+    world, session, _ = estimate(41, 0.3, 0.5, 0.05)
+    prior = Prior(world.K, world.T_flange_camera)
+    stated = calibrate(session, "refined", robot_noise=(0.05, 0.005), pixel_noise_px=0.3, distortion="none",
+                       prior=prior)
+    assert stated.verdict == "poor"
+    assert any("times the stated robot noise" in reason and "--robot-noise auto" in reason
+               for reason in stated.verdict_reasons)
+    estimated = calibrate(session, "refined", pixel_noise_px=0.3, distortion="none", prior=prior)
+    assert not any("robot noise" in reason for reason in estimated.verdict_reasons)
+
+
+def test_standard_errors_with_stated_robot_noise_scale_only_the_image_share():
+    # The image noise is 0.1 px but 1 px is expected: scaling the whole covariance by the residuals would
+    # shrink the robot's share of the variance too (the issue's 1.26 mm reported against a 7.3 mm bound).
+    # Scaling the image share alone never reports less than the bound; one step at the wrong weights
+    # overestimates the image noise (0.18 px), so the intrinsics' errors come out 1.6x the bound.
+    world, session, _ = estimate(51, 0.1, 0.5, 0.05)
+    prior = Prior(world.K, world.T_flange_camera)
+    fitted = calibrate(session, "refined", robot_noise=(0.5, 0.05), pixel_noise_px=1.0, distortion="none",
+                       prior=prior)
+    from selfcal.solvers.uncertainty import cramer_rao_bound
+
+    bound = cramer_rao_bound(world.K, world.T_flange_camera, world.points_base, session.T_base_flange,
+                             pixel_noise_px=0.1, skew=False, robot_noise=(0.5, np.radians(0.05)))
+    for name in COVERED:
+        assert 0.9 < fitted.uncertainty.std[name] / bound.std[name] < 2.0, name

@@ -68,9 +68,10 @@ def test_a_prior_with_distortion_starts_from_it():
                          depth_spread=0.2, skew=False, distortion=distortion)
     from selfcal.camera import Distortion
     prior = Prior(world.K * [[1.02], [0.99], [1]], world.T_flange_camera, Distortion.from_dict(distortion))
-    calibration = solve("refined", world.to_session(), distortion="k1k2", prior=prior)
+    calibration = solve("refined", world.to_session(), distortion="k1k2", prior=prior, robot_noise=None)
     assert_exact(calibration, world)
-    assert calibration.fit.iterations < solve("refined", world.to_session(), distortion="k1k2").fit.iterations
+    linear_start = solve("refined", world.to_session(), distortion="k1k2", robot_noise=None)
+    assert calibration.fit.iterations < linear_start.fit.iterations
 
 
 def test_robust_loss_resists_an_outlier_and_lists_it():
@@ -82,9 +83,10 @@ def test_robust_loss_resists_an_outlier_and_lists_it():
     points[3] += [25.0, -18.0]  # a mismatched feature
     stations[7] = Station(stations[7].name, stations[7].T_base_flange, points)
     corrupted = Session(tuple(stations), session.reference, "mm", session.image_size)
-    plain = solve("refined", corrupted, pixel_noise_px=0.3)
-    robust = solve("refined", corrupted, pixel_noise_px=0.3, loss="huber", loss_scale_px=1.0)
-    clean = solve("refined", session, pixel_noise_px=0.3)
+    exact_poses = {"pixel_noise_px": 0.3, "robot_noise": None}
+    plain = solve("refined", corrupted, **exact_poses)
+    robust = solve("refined", corrupted, loss="huber", loss_scale_px=1.0, **exact_poses)
+    clean = solve("refined", session, **exact_poses)
     assert robust.downweighted[0].station == stations[7].name and robust.downweighted[0].point == "3"
     assert robust.downweighted[0].weight < 0.1
     assert plain.downweighted == ()
@@ -140,7 +142,9 @@ def test_verdict_good_poor_and_failed():
     session = world.to_session(rng=rng, image_noise_px=0.2)
     stations = [Station(s.name, s.T_base_flange, s.points_px[::-1].copy() if kind == "general" else s.points_px)
                 for s, kind in zip(session.stations, world.kinds)]
-    failed = calibrate(Session(tuple(stations), session.reference, "mm", session.image_size), pixel_noise_px=0.2)
+    swapped = Session(tuple(stations), session.reference, "mm", session.image_size)
+    assert calibrate(swapped, pixel_noise_px=0.2).verdict == "failed"
+    failed = calibrate(swapped, pixel_noise_px=0.2, robot_noise=None)
     assert failed.verdict == "failed"
     assert any("do not fit the model" in reason for reason in failed.verdict_reasons)
 

@@ -115,9 +115,12 @@ def test_kuka3_protocol_six_images(kuka3, tmp_path):
     motions = calibrate(session, "sun2017").motion_groups
     assert motions["translations"] == ("24", "25", "05") and motions["rotations"] == ("12", "13")
     paper = hand_eye_error(calibrate(session, "sun2017"), park)
-    refined = hand_eye_error(calibrate(session, "refined", pixel_noise_px=0.2), park)
+    calibration = calibrate(session, "refined", pixel_noise_px=0.2)
+    # Six stations cannot separate the robot's noise from the image's: the stated default is assumed.
+    assert any(w.kind == "noise-not-estimated" and "0.5" in w.message for w in calibration.warnings)
+    refined = hand_eye_error(calibration, park)
     assert refined[0] < paper[0] and refined[1] < paper[1]
-    assert refined[0] < 0.5 and refined[1] < 15.0
+    assert refined[0] < 0.5 and refined[1] < 25.0
 
 
 def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
@@ -143,18 +146,26 @@ def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
     assert result["verdict"] == "good"
 
 
-@pytest.mark.parametrize("points, robot_noise", [(KUKA_POINTS, (0.5, 0.05)), ("auto:24", (0.5, 0.05))],
-                         ids=["two-corners", "24-corners"])
-def test_kuka3_all_images_with_distortion(kuka3, tmp_path, points, robot_noise):
+@pytest.mark.parametrize("points", [KUKA_POINTS, "auto:24"], ids=["two-corners", "24-corners"])
+def test_kuka3_all_images_with_no_flags_at_least_as_close_as_the_best_flags(kuka3, tmp_path, points):
+    # No flags: the lens model and the noise of image and robot come from the data. Hand-picked flags: the
+    # best found by hand (k1k2, 0.5 mm / 0.05 deg, 0.2 px). OpenCV's five board methods disagree among
+    # themselves by 0.27 deg / 3.4 mm, so "as close" is up to 0.05 deg / 1 mm.
     folder, poses, _, reference = kuka3
     park = reference.T_flange_camera["park"]
     session = extract_stations(folder, "{:02d}.png", poses, KUKA_ALL, KUKA_CHARUCO, points, tmp_path)
-    calibration = calibrate(session, "refined", distortion="k1k2", robot_noise=robot_noise, pixel_noise_px=0.2)
+    flags = calibrate(session, "refined", distortion="k1k2", robot_noise=(0.5, 0.05), pixel_noise_px=0.2)
+    calibration = calibrate(session)
     rotation, translation = hand_eye_error(calibration, park)
+    best_rotation, best_translation = hand_eye_error(flags, park)
     assert rotation < 0.2 and translation < 8.0
+    assert rotation <= best_rotation + 0.05 and translation <= best_translation + 1.0
     assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
-    assert calibration.verdict == "good"
-    assert abs(calibration.distortion.k1 - reference.distortion[0]) < 0.03
+    assert calibration.fit.noise_estimates["rotation_deg"] < 0.1
+    assert str(calibration.distortion.model) in ("k1", "k1k2")
+    # two corners carry k1 alone (-0.082), which takes over some of the board pipeline's k2
+    assert abs(calibration.distortion.k1 - reference.distortion[0]) < 0.04
+    assert flags.verdict == "good" and calibration.verdict == "good"
 
 
 def test_kuka3_undistorted_points_without_robot_noise_are_flagged(kuka3):
@@ -163,7 +174,8 @@ def test_kuka3_undistorted_points_without_robot_noise_are_flagged(kuka3):
     _, poses, corners, reference = kuka3
     undistorted = np.array([undistort_pixels(reference.K, reference.distortion[:4], c) for c in corners])
     stations = tuple(Station(f"{i:02d}", poses[i - 1], undistorted[i - 1][[0, 87]]) for i in KUKA_ALL)
-    calibration = calibrate(Session(stations, "11", "mm", (1928, 1208)), "refined", pixel_noise_px=0.2)
+    calibration = calibrate(Session(stations, "11", "mm", (1928, 1208)), "refined", pixel_noise_px=0.2,
+                            robot_noise=None)
     assert calibration.verdict == "poor"
     assert any("--robot-noise" in reason for reason in calibration.verdict_reasons)
 
@@ -220,7 +232,7 @@ def test_visp_general_motions_from_a_rough_prior(tmp_path):
     session = in_millimetres(session)
     prior = Prior(K_rough, rough)
     # The poses are inconsistent at ~0.5 deg: without a robot-noise model the verdict is failed.
-    assert calibrate(session, "refined", prior=prior, pixel_noise_px=0.2).verdict == "failed"
+    assert calibrate(session, "refined", prior=prior, pixel_noise_px=0.2, robot_noise=None).verdict == "failed"
     calibration = calibrate(session, "refined", prior=prior, pixel_noise_px=0.2, robot_noise=(0.5, 0.05))
     assert calibration.motion_groups["general"] == tuple(s.name for s in session.stations[1:])
     assert abs(calibration.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01

@@ -135,15 +135,15 @@ def pixel_noise_option(help_text: str):
 
 
 def robot_noise(ctx, param, value):
-    """Parse ``MM,DEG`` or ``auto``."""
-    if value is None:
+    """Parse ``MM,DEG``, ``auto`` or ``none``."""
+    if value is None or value.strip() == "none":
         return None
     if value.strip() == "auto":
         return "auto"
     try:
         mm, deg = (float(v) for v in value.split(","))
     except ValueError:
-        raise click.BadParameter(f"{value!r}: write MM,DEG, for example 0.05,0.01, or auto") from None
+        raise click.BadParameter(f"{value!r}: write MM,DEG, for example 0.05,0.01, auto or none") from None
     if not (0 < mm < np.inf and 0 < deg < np.inf):
         raise click.BadParameter(f"{value!r}: both numbers must be positive and finite")
     return mm, deg

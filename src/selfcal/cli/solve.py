@@ -38,9 +38,10 @@ from selfcal.solvers.options import Loss, Method, Options, RefineOptions
 @click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True,
               metavar="PX", help="refined: scale of the robust loss in pixels.")
 @pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations.")
-@click.option("--robot-noise", callback=robot_noise, default=None, metavar="MM,DEG|auto",
+@click.option("--robot-noise", callback=robot_noise, default="auto", show_default=True, metavar="MM,DEG|auto|none",
               help="refined: noise of the recorded flange poses (position mm, orientation deg), put into the "
-                   "weighting and the covariance; auto: it and the image noise estimated from the data.")
+                   "weighting and the covariance; auto: it and the image noise estimated from the data; none: "
+                   "the poses taken as exact.")
 @prior_options
 @tolerance_options
 def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_noise, robot_noise,

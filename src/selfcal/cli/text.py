@@ -30,15 +30,6 @@ def _se(std: dict | None, name: str, scale: float = 1.0) -> str:
     return f"  +- {std[name] * scale:.3g}"
 
 
-def _noise_estimates(estimates: dict) -> str:
-    parts = []
-    for label, key in (("image px", "pixel_px"), ("flange position mm", "position_mm"),
-                       ("flange rotation deg", "rotation_deg")):
-        std = estimates[f"{key}_std"]
-        parts.append(f"{label} {estimates[key]:.3g}" + (f" +- {std:.2g}" if std else " (not separable: start value)"))
-    return "; ".join(parts)
-
-
 def format_calibration(calibration: Calibration, *, session: str) -> str:
     """A readable table of one calibration: values with standard errors, residuals, verdict, warnings."""
     unit = calibration.length_unit
@@ -58,14 +49,8 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
     for name, value in calibration.intrinsics.as_dict().items():
         lines.append(f"  {name:<6}{value:14.4f}{_se(std, name)}")
     fit = calibration.fit
-    if fit is not None and fit.distortion_choice == "auto":
-        scores = ", ".join(f"{model} {score:.6g}" for model, score in fit.distortion_scores.items())
-        undetermined = (f"; not determined by the data: {', '.join(fit.distortion_undetermined)}"
-                        if fit.distortion_undetermined else "")
-        lines.append(f"distortion model {fit.distortion}, chosen automatically (information criterion, lower is "
-                     f"better: {scores}{undetermined})")
-    if fit is not None and fit.noise_estimates:
-        lines.append("noise estimated from the data (variance components): " + _noise_estimates(fit.noise_estimates))
+    if fit is not None:
+        lines += fit.automatic_settings()
     if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():

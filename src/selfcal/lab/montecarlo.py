@@ -106,9 +106,9 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
         Recorded flange poses of each trial, millimetres.
     methods : dict
         Method name to its :class:`~selfcal.solvers.options.Options` or their fields by name, e.g.
-        ``{"refined": {"skew": True}}``. Fields by name fit ``refined`` without distortion unless they say
-        otherwise: the trials measure the method against the bound of the worlds' own model, not the
-        lens-model choice.
+        ``{"refined": {"skew": True}}``. Fields by name fit ``refined`` without distortion and with exact poses
+        unless they say otherwise: the trials measure the method against the bound of the worlds' own model,
+        not the lens-model choice or the noise estimation.
     planned_roles : bool
         Run ``sun2017`` and ``linear`` batched with the station roles of ``worlds[0].kinds`` instead of
         classifying each trial's recorded poses.
@@ -124,7 +124,7 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
     for name, options in methods.items():
         method = Method.parse(name)
         if not isinstance(options, Options):
-            defaults = {"distortion": "none"} if method == Method.REFINED else {}
+            defaults = {"distortion": "none", "robot_noise": None} if method == Method.REFINED else {}
             options = options_for(method, **{**defaults, **options})
         result = results[name] = TrialResults()
         if planned_roles and method in BATCHED:

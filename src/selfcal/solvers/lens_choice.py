@@ -1,7 +1,7 @@
 """``distortion="auto"`` (the default of method ``refined``): the lens model chosen from the data.
 
 The candidates ``none``, ``k1``, ``k1k2`` and ``k1k2p1p2`` are refined in turn, each started from the
-previous one's solution. Each is scored by the Bayesian information criterion
+previous one's solution (its points and pose corrections too). Each is scored by the Bayesian information criterion
 
     BIC_m = RSS_m / sigma^2 + k_m ln(n),
 
@@ -25,8 +25,8 @@ from selfcal.errors import DegenerateError
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session
-from selfcal.solvers.options import AUTO_DISTORTION, Options, Prior, RefineOptions
-from selfcal.solvers.refine import solve_refined
+from selfcal.solvers.options import AUTO_DISTORTION, Options, RefineOptions
+from selfcal.solvers.refine import Refinement, fit_refined, to_calibration
 
 #: The models tried, simplest first.
 CANDIDATES = (DistortionModel.NONE, DistortionModel.K1, DistortionModel.K1K2, DistortionModel.K1K2P1P2)
@@ -47,34 +47,39 @@ def determined(calibration: Calibration) -> bool:
 
 
 def solve_refined_any(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
-    """Method ``refined`` with a fixed distortion model, or the model chosen as the module docstring says
-    (plain :class:`Options` get the refined defaults)."""
-    if not isinstance(options, RefineOptions):
-        options = RefineOptions(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances,
-                                thresholds=options.thresholds)
+    """Method ``refined`` with a fixed distortion model, or the model chosen as the module docstring says,
+    at stated noise."""
+    return choose_lens(session, plan, options)[0]
+
+
+def choose_lens(session: Session, plan: MotionPlan, options: Options = RefineOptions(),
+                start: Refinement | None = None) -> tuple[Calibration, Refinement]:
+    """:func:`solve_refined_any`, with the chosen model's refinement (warm-started from ``start``)."""
+    options = RefineOptions.of(options)
     if options.distortion != AUTO_DISTORTION:
-        return solve_refined(session, plan, options)
-    fits: list[Calibration] = []
-    start = options.prior
+        refinement = fit_refined(session, plan, options, start)
+        return to_calibration(session, plan, options, refinement), refinement
+    fits: list[tuple[Calibration, Refinement]] = []
     for model in CANDIDATES:
+        model_options = dataclasses.replace(options, distortion=model)
         try:
-            fit = solve_refined(session, plan, dataclasses.replace(options, distortion=model, prior=start))
+            start = fit_refined(session, plan, model_options, start)
         except DegenerateError:
             if not fits:
                 raise
             break  # more coefficients than the observations carry
-        fits.append(fit)
-        start = Prior(fit.K, fit.T_flange_camera, fit.distortion)
-    ok = [fit.fit.converged and determined(fit) for fit in fits]
+        fits.append((to_calibration(session, plan, model_options, start), start))
+    ok = [fit.fit.converged and determined(fit) for fit, _ in fits]
     ok[0] = ok[0] or not any(ok)  # the simplest model when none is determined
-    eligible = [fit for fit, good in zip(fits, ok) if good]
+    eligible = [fit for (fit, _), good in zip(fits, ok) if good]
     sigma = max(options.pixel_noise_px, eligible[-1].fit.noise_estimate_px)
     scores = {}
-    for fit in fits:
+    for fit, _ in fits:
         rss, n = residual_sum_of_squares(fit)
         scores[str(fit.distortion.model)] = float(rss / sigma ** 2 + len(fit.distortion.model.names) * np.log(n))
-    best = min(eligible, key=lambda fit: scores[str(fit.distortion.model)])
-    undetermined = [str(fit.distortion.model) for fit, good in zip(fits, ok) if not good]
-    report = dataclasses.replace(best.fit, distortion_choice="auto", distortion_scores=scores,
+    best = min(range(len(fits)), key=lambda i: scores[str(fits[i][0].distortion.model)] if ok[i] else np.inf)
+    undetermined = [str(fit.distortion.model) for (fit, _), good in zip(fits, ok) if not good]
+    calibration, refinement = fits[best]
+    report = dataclasses.replace(calibration.fit, distortion_choice="auto", distortion_scores=scores,
                                  distortion_undetermined=tuple(undetermined))
-    return dataclasses.replace(best, fit=report)
+    return dataclasses.replace(calibration, fit=report), refinement

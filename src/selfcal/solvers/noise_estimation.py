@@ -1,15 +1,20 @@
 """``robot_noise="auto"``: the image noise and the robot's pose noise estimated from the data.
 
-Variance-component estimation (Förstner): solve with the current standard deviations of the three
-observation groups (image coordinates, flange rotations, flange positions); each group's variance factor is
-its weighted squared residuals over its redundancy (:attr:`selfcal.result.FitReport.variance_components`);
-scale each standard deviation by the square root of its factor and solve again, until every factor is
-within :data:`TOLERANCE` of 1. The lens model is chosen once, at the start (:mod:`selfcal.solvers.lens_choice`),
-and kept through the iterations.
+Variance-component estimation (Förstner, :mod:`selfcal.solvers.variance_components`), in two loops:
+
+* inside, at one linearisation point, the weighted least-squares problem is re-solved (linearised, without
+  new Jacobians) with each group's current standard deviation, and each standard deviation scaled by the
+  square root of its group's variance factor, until every factor is within 0.1 % of 1;
+* outside, the nonlinear problem is refined again at the new standard deviations, warm-started, until they
+  move by less than :data:`TOLERANCE`.
+
+The lens model is chosen once, at the start values (:mod:`selfcal.solvers.lens_choice`), and kept.
 
 A group whose redundancy is below :data:`MIN_REDUNDANCY` cannot be separated from the others (too few
-stations): its standard deviation stays at the stated start value and the result says so in a warning.
-The standard error of an estimated standard deviation is ``sigma / sqrt(2 r)``.
+stations or points): its standard deviation stays at the start value and the result says so in a warning.
+No standard deviation goes below :data:`~selfcal.solvers.variance_components.FLOOR` times its start value (exact, simulated data would drive
+it to 0). The standard
+error of an estimated standard deviation is ``sigma / sqrt(2 r)``.
 """
 
 from __future__ import annotations
@@ -21,52 +26,57 @@ import numpy as np
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.lens_choice import solve_refined_any
-from selfcal.solvers.options import AUTO_ROBOT_NOISE, Options, Prior, RefineOptions
+from selfcal.solvers.lens_choice import choose_lens
+from selfcal.solvers.options import AUTO_ROBOT_NOISE, Options, RefineOptions
+from selfcal.solvers.refine import fit_refined, to_calibration
+from selfcal.solvers.variance_components import FLOOR, GROUPS, GroupSystem, linearised_factors
 
 #: Start of the robot's pose noise (mm, deg): a typical industrial arm's reading.
 START_ROBOT_NOISE = (0.5, 0.05)
-#: Iterations at most, and the variance factors' distance from 1 that ends them.
-MAX_ITERATIONS, TOLERANCE = 15, 0.01
+#: Re-solves of the nonlinear problem at most, and the relative change of the sigmas that ends them.
+MAX_SOLVES, TOLERANCE = 6, 0.01
 #: Fewest redundant observations for a group's variance to be estimated.
 MIN_REDUNDANCY = 10.0
 
 
+def _with_sigmas(options: RefineOptions, sigma: dict[str, float]) -> RefineOptions:
+    return dataclasses.replace(options, pixel_noise_px=sigma["pixel"], robot_noise=(sigma["position"], sigma["rotation"]))
+
+
 def solve_refined_auto(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
     """Method ``refined``; with ``robot_noise="auto"`` the noise estimated as the module docstring says."""
-    if not isinstance(options, RefineOptions) or options.robot_noise != AUTO_ROBOT_NOISE:
-        return solve_refined_any(session, plan, options)
+    options = RefineOptions.of(options)
+    if options.robot_noise != AUTO_ROBOT_NOISE:
+        return choose_lens(session, plan, options)[0]
     sigma = {"pixel": options.pixel_noise_px, "position": START_ROBOT_NOISE[0], "rotation": START_ROBOT_NOISE[1]}
-    current = dataclasses.replace(options, robot_noise=(sigma["position"], sigma["rotation"]))
-    calibration = solve_refined_any(session, plan, current)
-    chosen_lens = calibration.fit
-    fixed: set[str] = set()
-    for _ in range(MAX_ITERATIONS):
-        components = calibration.fit.variance_components
-        factors = {}
-        for group, (squares, redundancy) in components.items():
-            if redundancy < MIN_REDUNDANCY:
-                fixed.add(group)
-            else:
-                factors[group] = squares / redundancy
-        if all(abs(f - 1) < TOLERANCE for f in factors.values()):
+    current = _with_sigmas(options, sigma)
+    chosen, refinement = choose_lens(session, plan, current)
+    current = dataclasses.replace(current, distortion=chosen.distortion.model)
+    system = GroupSystem.at(refinement.model, refinement.fit.x)
+    fixed = {g for g, (_, redundancy) in system.components((1.0, 1.0, 1.0), system.normal()).items()
+             if redundancy < MIN_REDUNDANCY}
+    start = dict(sigma)
+    for _ in range(MAX_SOLVES):
+        floors = tuple((FLOOR * start[g] / sigma[g]) ** 2 for g in GROUPS)
+        factors, fixed = linearised_factors(system, fixed, floors, min_redundancy=MIN_REDUNDANCY)
+        sigma = {g: sigma[g] * float(np.sqrt(f)) for g, f in zip(GROUPS, factors)}
+        if all(abs(np.sqrt(f) - 1) < TOLERANCE for f in factors):
             break
-        for group, factor in factors.items():
-            sigma[group] *= float(np.sqrt(factor))
-        current = dataclasses.replace(current, pixel_noise_px=sigma["pixel"],
-                                      robot_noise=(sigma["position"], sigma["rotation"]),
-                                      distortion=calibration.distortion.model,
-                                      prior=Prior(calibration.K, calibration.T_flange_camera, calibration.distortion))
-        calibration = solve_refined_any(session, plan, current)
+        current = _with_sigmas(current, sigma)
+        refinement = fit_refined(session, plan, current, refinement)
+        system = GroupSystem.at(refinement.model, refinement.fit.x)
+    calibration = to_calibration(session, plan, current, refinement)
     components = calibration.fit.variance_components
-    estimates = {"pixel_px": sigma["pixel"], "position_mm": sigma["position"], "rotation_deg": sigma["rotation"]}
+    estimates: dict = {"not_separable": sorted(fixed)}
     for group, name in (("pixel", "pixel_px"), ("position", "position_mm"), ("rotation", "rotation_deg")):
+        estimates[name] = sigma[group]
         redundancy = components[group][1]
-        estimates[f"{name}_std"] = float(sigma[group] / np.sqrt(2 * redundancy)) if group not in fixed else None
+        estimates[f"{name}_std"] = (None if group in fixed or redundancy <= 0 else
+                                    float(sigma[group] / np.sqrt(2 * redundancy)))
     report = dataclasses.replace(calibration.fit, noise_estimates=estimates,
-                                 distortion_choice=chosen_lens.distortion_choice,
-                                 distortion_scores=chosen_lens.distortion_scores,
-                                 distortion_undetermined=chosen_lens.distortion_undetermined)
+                                 distortion_choice=chosen.fit.distortion_choice,
+                                 distortion_scores=chosen.fit.distortion_scores,
+                                 distortion_undetermined=chosen.fit.distortion_undetermined)
     warnings = calibration.warnings
     if fixed:
         warnings += (CalibrationWarning(WarningKind.NOISE_NOT_ESTIMATED, (

@@ -102,7 +102,8 @@ class RefineOptions(Options):
     robot_noise : tuple of float, "auto" or None
         ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
         pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
-        ``"auto"``: these and the image noise estimated from the data (:mod:`selfcal.solvers.noise_estimation`).
+        ``"auto"`` (the default): these and the image noise estimated from the data
+        (:mod:`selfcal.solvers.noise_estimation`); None (or ``"none"``): the poses taken as exact.
     prior : Prior or None
         Start from these intrinsics and hand-eye transform instead of the linear method.
     """
@@ -111,8 +112,15 @@ class RefineOptions(Options):
     distortion: DistortionModel | str = AUTO_DISTORTION
     loss: Loss = Loss.LINEAR
     loss_scale_px: float = 1.0
-    robot_noise: tuple[float, float] | str | None = None
+    robot_noise: tuple[float, float] | str | None = AUTO_ROBOT_NOISE
     prior: Prior | None = None
+
+    @classmethod
+    def of(cls, options: Options) -> RefineOptions:
+        """``options`` itself, or the refined defaults with the shared fields of plain :class:`Options`."""
+        if isinstance(options, cls):
+            return options
+        return cls(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances, thresholds=options.thresholds)
 
     def __post_init__(self):
         super().__post_init__()
@@ -126,6 +134,8 @@ class RefineOptions(Options):
             raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")
         if not 0 < self.loss_scale_px < np.inf:
             raise InputError(f"the loss scale must be positive and finite, got {self.loss_scale_px}")
+        if self.robot_noise == "none":
+            object.__setattr__(self, "robot_noise", None)
         if self.robot_noise is not None and self.robot_noise != AUTO_ROBOT_NOISE:
             try:
                 if isinstance(self.robot_noise, str):
@@ -134,7 +144,7 @@ class RefineOptions(Options):
             except (TypeError, ValueError):
                 sigma_mm = sigma_deg = np.nan
             if not (0 < sigma_mm < np.inf and 0 < sigma_deg < np.inf):
-                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg) or {AUTO_ROBOT_NOISE}, got "
+                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), {AUTO_ROBOT_NOISE} or none, got "
                                  f"{self.robot_noise}")
 
 

@@ -6,12 +6,14 @@ every point from every station that sees it, then minimises the reprojection err
 Levenberg-Marquardt on the block normal equations of :mod:`selfcal.solvers.normal_equations` (the points
 eliminated, so time and memory grow linearly with them; robust losses by iteratively reweighted least
 squares) and the analytic Jacobian of :mod:`selfcal.solvers.model`. The covariance is the inverse
-Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled by the residual variance.
+Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled by the residual variance;
+with robot noise only the image share is scaled (:func:`selfcal.solvers.variance_components.pixel_share`):
+the robot's stated noise is not something the image residuals measure.
 """
 
 from __future__ import annotations
 
-import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,10 +26,12 @@ from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.normal_equations import reprojection_normal
-from selfcal.solvers.options import AUTO_DISTORTION, Loss, Method, Prior, RefineOptions
+from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
 from selfcal.solvers.plan import points_outside_image
+from selfcal.solvers.residual_structure import residual_structure
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
+from selfcal.solvers.variance_components import GroupSystem, pixel_share
 from selfcal.units import mm_to_length
 
 
@@ -97,13 +101,74 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
         raise DegenerateError("no point is seen at two stations: nothing to refine on")
     observations = Observations.from_points(session.points_px[:, used], session.T_base_flange)
     model = ReprojectionModel(spec, observations, T_flange_camera0[:3, :3])
-    n_free = model.size - (6 * model.n_stations if spec.robot_noise else 0)
-    if observations.station.size * 2 <= n_free:
-        raise DegenerateError(f"{observations.station.size * 2} image coordinates for {model.n_calibration} "
-                              f"calibration parameters and {3 * int(used.sum())} point coordinates: "
-                              "more stations or points are needed")
+    _check_redundancy(model)
     x0 = model.pack(K0, distortion0, T_flange_camera0, points0[used])
     return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px), used
+
+
+def _check_redundancy(model: ReprojectionModel) -> None:
+    n_free = model.size - (6 * model.n_stations if model.spec.robot_noise else 0)
+    n_coordinates = model.obs.station.size * 2
+    if n_coordinates <= n_free:
+        raise DegenerateError(f"{n_coordinates} image coordinates for {model.n_calibration} calibration parameters "
+                              f"and {3 * model.obs.n_points} point coordinates: more stations or points are needed")
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """A refined fit before it becomes a :class:`~selfcal.result.Calibration`.
+
+    Attributes
+    ----------
+    model : ReprojectionModel
+    fit : selfcal.solvers.lm.LMResult
+    used : numpy.ndarray of bool, shape (N,)
+        The session's points the model carries.
+    warnings : list of CalibrationWarning
+        From the start (the linear method's).
+    """
+
+    model: ReprojectionModel
+    fit: object
+    used: np.ndarray
+    warnings: list
+
+
+def _spec(session: Session, options: RefineOptions) -> ModelSpec:
+    if options.distortion == AUTO_DISTORTION or options.robot_noise == AUTO_ROBOT_NOISE:
+        raise ValueError("fit_refined fits one distortion model at stated noise; selfcal.solvers.lens_choice "
+                         "chooses the model, selfcal.solvers.noise_estimation the noise")
+    noise = None
+    if options.robot_noise is not None:
+        sigma_mm, sigma_deg = options.robot_noise
+        noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
+    return ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
+                     robot_noise=noise)
+
+
+def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions,
+                start: Refinement | None = None) -> Refinement:
+    """Refine from the linear method or ``options.prior``, or, warm, from an earlier refinement ``start``
+    of the same session (its points and pose corrections too; its distortion model and noise may differ)."""
+    spec = _spec(session, options)
+    scale = options.loss_scale_px / spec.pixel_noise_px
+    if start is not None:
+        old, x = start.model, start.fit.x
+        model = ReprojectionModel(spec, old.obs, old.R_flange_camera0)
+        _check_redundancy(model)
+        x0 = model.pack(old.K(x), old.distortion(x), old.T_flange_camera(x), old.points(x), old.pose_corrections(x))
+        return Refinement(model, _fit(model, x0, options.loss, scale), start.used, start.warnings)
+    K0, distortion0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
+    if not options.skew:
+        K0 = K0.copy()
+        K0[0, 1] = 0.0
+    model, fit, used = refine(session, K0, T_flange_camera0, spec=spec, loss=options.loss,
+                              loss_scale_px=options.loss_scale_px, distortion0=distortion0)
+    if not used.all():
+        warnings.append(CalibrationWarning(
+            WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
+            + " are seen at fewer than two stations; refinement does not use them"))
+    return Refinement(model, fit, used, warnings)
 
 
 def _scatter_points(points: np.ndarray, used: np.ndarray) -> np.ndarray:
@@ -124,28 +189,9 @@ def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, sta
                  for e in np.argsort(-size) if size[e] > 1)
 
 
-def _variance_components(model: ReprojectionModel, fit) -> dict[str, tuple[float, float]]:
-    """Each observation group's weighted squared residuals and redundancy (Förstner): ``pixel``, ``rotation``
-    and ``position`` (the pose priors). The redundancy of a prior row is ``1 - w [N^-1]_ii``; the pixels get
-    the rest of the total redundancy."""
-    r = model.residuals(fit.x)
-    n_pixel = 2 * model.obs.station.size
-    prior = r[n_pixel:].reshape(-1, 6)
-    camera, _ = fit.normal.camera_covariance()
-    S = model.n_stations
-    pose_variance = np.diagonal(camera)[model.n_calibration:].reshape(S, 6)
-    sigma_t, sigma_r = model.spec.robot_noise
-    hat = pose_variance / np.array([sigma_r] * 3 + [sigma_t] * 3) ** 2
-    redundancy_rotation, redundancy_position = 3 * S - hat[:, :3].sum(), 3 * S - hat[:, 3:].sum()
-    total = n_pixel + 6 * S - model.size
-    return {"pixel": (float(np.sum(r[:n_pixel] ** 2)), float(total - redundancy_rotation - redundancy_position)),
-            "rotation": (float(np.sum(prior[:, :3] ** 2)), float(redundancy_rotation)),
-            "position": (float(np.sum(prior[:, 3:] ** 2)), float(redundancy_position))}
-
-
 def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) -> Calibration:
     """Calibrate by maximum likelihood on the reprojection error, with standard errors, for one distortion
-    model (``options.distortion`` not ``"auto"``: :func:`selfcal.solvers.lens_choice.solve_refined_any`).
+    model and stated noise (``"auto"`` for either: :mod:`selfcal.solvers.noise_estimation`).
 
     Parameters
     ----------
@@ -155,29 +201,23 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) ->
     options : RefineOptions
         Skew, distortion model, loss, expected pixel noise, robot noise and prior.
     """
-    if options.distortion == AUTO_DISTORTION:
-        raise ValueError("solve_refined fits one distortion model; selfcal.solvers.lens_choice chooses it")
-    noise = None
-    if options.robot_noise is not None:
-        sigma_mm, sigma_deg = options.robot_noise
-        noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
-    K0, distortion0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
-    if not options.skew:
-        K0 = K0.copy()
-        K0[0, 1] = 0.0
-    spec = ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
-                     robot_noise=noise)
-    model, fit, used = refine(session, K0, T_flange_camera0, spec=spec, loss=options.loss,
-                              loss_scale_px=options.loss_scale_px, distortion0=distortion0)
-    if not used.all():
-        warnings.append(CalibrationWarning(
-            WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
-            + " are seen at fewer than two stations; refinement does not use them"))
+    return to_calibration(session, plan, options, fit_refined(session, plan, options))
 
+
+def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, refinement: Refinement) -> Calibration:
+    """The calibration, its standard errors, residuals and fit report of a refinement."""
+    model, fit, used, warnings = refinement.model, refinement.fit, refinement.used, list(refinement.warnings)
+    noise = model.spec.robot_noise
     x = fit.x
     n_obs = 2 * model.obs.station.size
     dof = n_obs - (model.size - (6 * model.n_stations if noise else 0))
     variance_factor = 2.0 * fit.cost / dof
+    normal, components = fit.normal, None
+    if noise:
+        weights = None
+        if options.loss != Loss.LINEAR:
+            weights = _robust_weight(options.loss, fit.fun / (options.loss_scale_px / model.spec.pixel_noise_px))
+        normal, components, variance_factor = pixel_share(GroupSystem.at(model, x, weights))
     residual_px = model.pixel_residuals(x)
     point_index = np.flatnonzero(used)[model.obs.point]
     report = FitReport(converged=bool(fit.success), iterations=int(fit.nfev), dof=int(dof),
@@ -185,14 +225,14 @@ def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) ->
                        pixel_noise_px=options.pixel_noise_px, loss=str(options.loss),
                        loss_scale_px=options.loss_scale_px, skew="free" if options.skew else "zero",
                        distortion=str(options.distortion),
-                       robot_noise=None if options.robot_noise is None else tuple(options.robot_noise))
-    if noise:
-        report = dataclasses.replace(report, variance_components=_variance_components(model, fit))
+                       robot_noise=None if options.robot_noise is None else tuple(options.robot_noise),
+                       variance_components=components,
+                       structure=residual_structure(residual_px, model.obs.uv, model.K(x)[:2, 2], model.obs.station))
     return Calibration(
         method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),
         warnings=tuple(warnings), distortion=model.distortion(x),
-        uncertainty=calibration_covariance(fit.normal, model, variance_factor),
+        uncertainty=calibration_covariance(normal, model, 1.0 if noise else variance_factor),
         residuals=Residuals.from_observations(residual_px, model.obs.station, point_index, session),
         downweighted=_downweighted(options.loss, options.loss_scale_px, residual_px, model.obs.station,
                                    point_index, session),

@@ -8,7 +8,7 @@ import numpy as np
 
 from selfcal.camera import project
 from selfcal.geometry import invert_transform
-from selfcal.result import Calibration, Residuals, Verdict
+from selfcal.result import Calibration, FitReport, Residuals, Verdict
 from selfcal.session import Session
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.units import length_to_mm
@@ -28,6 +28,9 @@ class Thresholds:
     translation_mm_failed: float = 50.0
     condition_poor: float = 1e12
     hand_eye_mm_implausible: float = 2000.0
+    structure_f_poor: float = 10.0
+    station_f_poor: float = 4.0
+    robot_factor_poor: float = 4.0
 
 
 def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Residuals | None, np.ndarray]:
@@ -80,6 +83,8 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
         elif ratio > thresholds.noise_ratio_poor:
             poor.append(text + ": check --pixel-noise, lens distortion (--distortion) and the robot's pose "
                                "noise (--robot-noise)")
+    if fit is not None:
+        poor += _structure_reasons(fit, thresholds)
     uncertainty = calibration.uncertainty
     if uncertainty is not None:
         std = uncertainty.std
@@ -109,3 +114,35 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
     if poor:
         return Verdict.POOR, poor
     return Verdict.GOOD, []
+
+
+#: Fewest redundant observations for a robot-noise group to be judged.
+MIN_REDUNDANCY = 10.0
+#: Structure in the residuals smaller than this (px) matters to no camera.
+IMMATERIAL_PX = 0.02
+
+
+def _structure_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
+    """What the residuals say the model lacks: a radial trend (the lens), per-station offsets or pose
+    corrections out of proportion to the stated robot noise (the robot)."""
+    reasons = []
+    structure, material = fit.structure, max(fit.noise_estimate_px / 2, IMMATERIAL_PX)
+    if structure is not None:
+        if structure.radial_f > thresholds.structure_f_poor and structure.radial_px > material:
+            reasons.append(f"the residuals grow with the distance from the principal point ({structure.radial_px:.2g} px "
+                           f"at the edge, F = {structure.radial_f:.3g}): lens distortion that the {fit.distortion} model "
+                           "lacks; use --distortion auto or a richer model")
+        if structure.station_f > thresholds.station_f_poor and structure.station_offset_px > material:
+            reasons.append(f"the residuals share an offset at each station ({structure.station_offset_px:.2g} px RMS, "
+                           f"F = {structure.station_f:.3g}): the recorded flange poses are noisier than modelled; use "
+                           "--robot-noise auto")
+    if fit.robot_noise is not None and fit.noise_estimates is None and fit.variance_components:
+        for group, stated, unit in (("position", fit.robot_noise[0], "mm"), ("rotation", fit.robot_noise[1], "deg")):
+            squares, redundancy = fit.variance_components[group]
+            if redundancy < MIN_REDUNDANCY:
+                continue
+            factor = squares / redundancy
+            if not 1 / thresholds.robot_factor_poor <= factor <= thresholds.robot_factor_poor:
+                reasons.append(f"the flange {group} corrections are {np.sqrt(factor):.2g} times the stated robot noise "
+                               f"({stated:g} {unit}): use --robot-noise auto")
+    return reasons

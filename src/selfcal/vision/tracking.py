@@ -143,9 +143,9 @@ def build_session(observed: np.ndarray, poses: np.ndarray, names: list[str], ima
 
 def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: DistortionModel) -> RefineOptions:
     """The settings of the trackers' rough calibrations: ``refined`` with a Huber loss at three times the
-    expected noise (at least 1 px), a fixed lens model, from ``prior`` if given."""
+    expected noise (at least 1 px), a fixed lens model, the poses taken as exact, from ``prior`` if given."""
     return RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
-                         distortion=distortion, prior=prior)
+                         distortion=distortion, robot_noise=None, prior=prior)
 
 
 def rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float, prior: Prior | None):
