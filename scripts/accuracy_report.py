@@ -85,7 +85,7 @@ def _row(label, method, options, session, reference, fu_reference=None, **kwargs
     translation = np.linalg.norm(calibration.T_flange_camera[:3, 3] - reference[:3, 3])
     fu = f"{100 * (calibration.intrinsics.fu / fu_reference - 1):+.2f} %" if fu_reference else \
         f"{calibration.intrinsics.fu:.1f}"
-    text = ", ".join(f"{k}={v}" for k, v in options.items())
+    text = ", ".join(f"{k}={v}" for k, v in {**options, **kwargs}.items() if k != "prior") or "(no flags)"
     print(f"| {label} | {method} {text} | {rotation:.3f} | {translation:.2f} | {fu} | {calibration.verdict} |")
 
 
@@ -114,19 +114,25 @@ def kuka3(folder: Path) -> None:
     for label, session in (("6 images, raw", raw_protocol),
                            ("6 images, undistorted", _session(undistorted, poses, names, protocol, (0, 87),
                                                               (1928, 1208)))):
-        for method in ("sun2017", "linear", "refined"):
+        for method in ("sun2017", "linear"):
             _row(label, method, {}, session, park, reference.K[0, 0], pixel_noise_px=0.2)
+        _row(label, "refined", {}, session, park, reference.K[0, 0])
+        _row(label, "refined", {"robot_noise": None}, session, park, reference.K[0, 0], pixel_noise_px=0.2)
+    hand_picked = {"distortion": "k1k2", "robot_noise": (0.5, 0.05)}
     session = _extracted(folder, "{:02d}.png", poses, everything, charuco, "0,87")
-    for method, options in (("sun2017", {}), ("linear", {}), ("refined", {"distortion": "k1k2"}),
-                            ("refined", {"distortion": "k1", "robot_noise": (0.5, 0.05)}),
-                            ("refined", {"distortion": "k1k2", "robot_noise": (0.5, 0.05)})):
-        _row("29 images, raw", method, options, session, park, reference.K[0, 0], pixel_noise_px=0.2)
+    for method in ("sun2017", "linear"):
+        _row("29 images, raw", method, {}, session, park, reference.K[0, 0], pixel_noise_px=0.2)
+    _row("29 images, raw", "refined", {}, session, park, reference.K[0, 0])
+    for options in ({"distortion": "k1k2", "robot_noise": None}, {"distortion": "k1", "robot_noise": (0.5, 0.05)},
+                    hand_picked):
+        _row("29 images, raw", "refined", options, session, park, reference.K[0, 0], pixel_noise_px=0.2)
     many = _extracted(folder, "{:02d}.png", poses, everything, charuco, "auto:24")
-    _row("29 images, 24 corners, raw", "refined", {"distortion": "k1k2", "robot_noise": (0.5, 0.05)}, many, park,
-         reference.K[0, 0], pixel_noise_px=0.2)
+    _row("29 images, 24 corners, raw", "refined", {}, many, park, reference.K[0, 0])
+    _row("29 images, 24 corners, raw", "refined", hand_picked, many, park, reference.K[0, 0], pixel_noise_px=0.2)
     session = _session(undistorted, poses, names, everything, (0, 87), (1928, 1208))
-    for options in ({}, {"robot_noise": (0.5, 0.05)}):
+    for options in ({"robot_noise": None}, {"robot_noise": (0.5, 0.05)}):
         _row("29 images, undistorted", "refined", options, session, park, reference.K[0, 0], pixel_noise_px=0.2)
+    _row("29 images, undistorted", "refined", {}, session, park, reference.K[0, 0])
     print()
 
 
@@ -145,11 +151,13 @@ def cs_synthetic3(folder: Path) -> None:
               f"calibrateHandEye {name} | {rotation_difference_deg(T[:3, :3], truth[:3, :3]):.3f} | "
               f"{np.linalg.norm(T[:3, 3]):.2f} | {reference.K[0, 0]:.1f} | - |")
     session = _extracted(folder, "im_{:02d}.png", poses, range(1, 31), "chessboard:9x6", "0,53")
-    for method in ("sun2017", "linear", "refined"):
-        _row("30 images, corners 0 and 53 only", method, {}, session, truth, pixel_noise_px=0.1)
-    session = _extracted(folder, "im_{:02d}.png", poses, (1, 5, 13, 14, 2, 3), "chessboard:9x6", "0,53")
-    for method in ("sun2017", "linear", "refined"):
-        _row("6 images (1; 5, 13, 14; 2, 3), corners 0 and 53", method, {}, session, truth, pixel_noise_px=0.1)
+    for label, session in (("30 images, corners 0 and 53 only", session),
+                           ("6 images (1; 5, 13, 14; 2, 3), corners 0 and 53",
+                            _extracted(folder, "im_{:02d}.png", poses, (1, 5, 13, 14, 2, 3), "chessboard:9x6", "0,53"))):
+        for method in ("sun2017", "linear"):
+            _row(label, method, {}, session, truth, pixel_noise_px=0.1)
+        _row(label, "refined", {}, session, truth)
+        _row(label, "refined", {"robot_noise": None}, session, truth, pixel_noise_px=0.1)
     print()
 
 
@@ -174,8 +182,9 @@ def visp(folder: Path) -> None:
     for label, ids in (("all 54 corners", list(range(54))), ("corners 0, 8, 45, 53", [0, 8, 45, 53])):
         stations = tuple(Station(f"p{i + 1}", poses[i], corners[i][ids]) for i in range(8))
         session = Session(stations, "p1", "mm", (640, 480))
-        for options in ({}, {"robot_noise": (0.5, 0.05)}):
+        for options in ({"robot_noise": None}, {"robot_noise": (0.5, 0.05)}):
             _row(label, "refined", options, session, published, prior=Prior(K_rough, rough), pixel_noise_px=0.2)
+        _row(label, "refined", {}, session, published, prior=Prior(K_rough, rough))
     print()
 
 

@@ -1,7 +1,8 @@
 """``distortion="auto"`` (the default of method ``refined``): the lens model chosen from the data.
 
 The candidates ``none``, ``k1``, ``k1k2`` and ``k1k2p1p2`` are refined in turn, each started from the
-previous one's solution (its points and pose corrections too). Each is scored by the Bayesian information criterion
+previous one's solution (its points and pose corrections too), to a tolerance that is enough to compare
+them (:data:`SCREENING_FTOL`); the chosen one is then refined to the end. Each is scored by the Bayesian information criterion
 
     BIC_m = RSS_m / sigma^2 + k_m ln(n),
 
@@ -32,6 +33,10 @@ from selfcal.solvers.refine import Refinement, fit_refined, to_calibration
 CANDIDATES = (DistortionModel.NONE, DistortionModel.K1, DistortionModel.K1K2, DistortionModel.K1K2P1P2)
 #: A coefficient counts as determined when its value is at least this many standard errors.
 DETERMINED = 3.0
+#: The candidates are refined until the cost decreases by less than this (relative), the chosen one then to
+#: the end: a relative cost error of 1e-6 moves a score by about 1e-6 n, far below the ln(n) per coefficient
+#: that separates the models.
+SCREENING_FTOL = 1e-6
 
 
 def residual_sum_of_squares(calibration: Calibration) -> tuple[float, int]:
@@ -53,8 +58,10 @@ def solve_refined_any(session: Session, plan: MotionPlan, options: Options = Ref
 
 
 def choose_lens(session: Session, plan: MotionPlan, options: Options = RefineOptions(),
-                start: Refinement | None = None) -> tuple[Calibration, Refinement]:
-    """:func:`solve_refined_any`, with the chosen model's refinement (warm-started from ``start``)."""
+                start: Refinement | None = None, *, polish: bool = True) -> tuple[Calibration, Refinement]:
+    """:func:`solve_refined_any`, with the chosen model's refinement (warm-started from ``start``); without
+    ``polish`` the chosen model's fit is left at the screening tolerance (for a caller that refines it
+    again)."""
     options = RefineOptions.of(options)
     if options.distortion != AUTO_DISTORTION:
         refinement = fit_refined(session, plan, options, start)
@@ -63,7 +70,7 @@ def choose_lens(session: Session, plan: MotionPlan, options: Options = RefineOpt
     for model in CANDIDATES:
         model_options = dataclasses.replace(options, distortion=model)
         try:
-            start = fit_refined(session, plan, model_options, start)
+            start = fit_refined(session, plan, model_options, start, ftol=SCREENING_FTOL)
         except DegenerateError:
             if not fits:
                 raise
@@ -80,6 +87,10 @@ def choose_lens(session: Session, plan: MotionPlan, options: Options = RefineOpt
     best = min(range(len(fits)), key=lambda i: scores[str(fits[i][0].distortion.model)] if ok[i] else np.inf)
     undetermined = [str(fit.distortion.model) for (fit, _), good in zip(fits, ok) if not good]
     calibration, refinement = fits[best]
+    if polish:
+        options = dataclasses.replace(options, distortion=calibration.distortion.model)
+        refinement = fit_refined(session, plan, options, refinement)
+        calibration = to_calibration(session, plan, options, refinement)
     report = dataclasses.replace(calibration.fit, distortion_choice="auto", distortion_scores=scores,
                                  distortion_undetermined=tuple(undetermined))
     return dataclasses.replace(calibration, fit=report), refinement

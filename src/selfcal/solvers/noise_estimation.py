@@ -4,9 +4,9 @@ Variance-component estimation (Förstner, :mod:`selfcal.solvers.variance_compone
 
 * inside, at one linearisation point, the weighted least-squares problem is re-solved (linearised, without
   new Jacobians) with each group's current standard deviation, and each standard deviation scaled by the
-  square root of its group's variance factor, until every factor is within 0.1 % of 1;
-* outside, the nonlinear problem is refined again at the new standard deviations, warm-started, until they
-  move by less than :data:`TOLERANCE`.
+  square root of its group's variance factor, until every factor is within 1 % of 1;
+* outside, the nonlinear problem is refined again at the new standard deviations, started from the
+  linearised solution, until they move by less than :data:`TOLERANCE`.
 
 The lens model is chosen once, at the start values (:mod:`selfcal.solvers.lens_choice`), and kept.
 
@@ -50,20 +50,22 @@ def solve_refined_auto(session: Session, plan: MotionPlan, options: Options = Re
         return choose_lens(session, plan, options)[0]
     sigma = {"pixel": options.pixel_noise_px, "position": START_ROBOT_NOISE[0], "rotation": START_ROBOT_NOISE[1]}
     current = _with_sigmas(options, sigma)
-    chosen, refinement = choose_lens(session, plan, current)
+    chosen, refinement = choose_lens(session, plan, current, polish=False)
     current = dataclasses.replace(current, distortion=chosen.distortion.model)
     system = GroupSystem.at(refinement.model, refinement.fit.x)
     fixed = {g for g, (_, redundancy) in system.components((1.0, 1.0, 1.0), system.normal()).items()
              if redundancy < MIN_REDUNDANCY}
-    start = dict(sigma)
+    start, polished = dict(sigma), False
     for _ in range(MAX_SOLVES):
         floors = tuple((FLOOR * start[g] / sigma[g]) ** 2 for g in GROUPS)
-        factors, fixed = linearised_factors(system, fixed, floors, min_redundancy=MIN_REDUNDANCY)
+        factors, fixed, step = linearised_factors(system, fixed, floors, min_redundancy=MIN_REDUNDANCY)
         sigma = {g: sigma[g] * float(np.sqrt(f)) for g, f in zip(GROUPS, factors)}
-        if all(abs(np.sqrt(f) - 1) < TOLERANCE for f in factors):
+        if polished and all(abs(np.sqrt(f) - 1) < TOLERANCE for f in factors):
             break
         current = _with_sigmas(current, sigma)
-        refinement = fit_refined(session, plan, current, refinement)
+        # from the linearised solution at the new sigmas: next to the nonlinear one
+        linearised = dataclasses.replace(refinement, fit=dataclasses.replace(refinement.fit, x=refinement.fit.x + step))
+        refinement, polished = fit_refined(session, plan, current, linearised), True
         system = GroupSystem.at(refinement.model, refinement.fit.x)
     calibration = to_calibration(session, plan, current, refinement)
     components = calibration.fit.variance_components

@@ -110,6 +110,16 @@ class BlockNormal:
             self._camera_covariance = self._invert_camera_side()
         return self._camera_covariance
 
+    def camera_variances(self) -> np.ndarray:
+        """The diagonal of :meth:`camera_covariance` by a Cholesky factorisation, without the condition
+        number (several times faster); NaN when the system is not positive definite."""
+        try:
+            _, _, S = self._reduce(self.U, self.V)
+            inverse = cho_solve(cho_factor(S), np.eye(len(S)))
+        except np.linalg.LinAlgError:
+            return np.full(len(self.camera_index), np.nan)
+        return np.diagonal(inverse) / self.scale_c ** 2
+
     def _invert_camera_side(self) -> tuple[np.ndarray, float]:
         C = len(self.camera_index)
         point_eigenvalues = np.linalg.eigvalsh(self.V)

@@ -58,14 +58,15 @@ def _robust_rho(loss: Loss, s: np.ndarray) -> np.ndarray:
     return s
 
 
-def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float):
+def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float, ftol: float = 1e-12):
     """Levenberg-Marquardt on the block normal equations; a robust loss of scale ``scale`` (whitened units)
     by iteratively reweighted least squares (see :mod:`selfcal.solvers.lm`)."""
     if loss == Loss.LINEAR:
-        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0)
+        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0,
+                                   ftol=ftol)
     return levenberg_marquardt(
         model.residuals, lambda x, r: reprojection_normal(model, x, _robust_weight(loss, r / scale), r), x0,
-        cost=lambda r: 0.5 * scale ** 2 * float(np.sum(_robust_rho(loss, (r / scale) ** 2))))
+        cost=lambda r: 0.5 * scale ** 2 * float(np.sum(_robust_rho(loss, (r / scale) ** 2))), ftol=ftol)
 
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
@@ -82,8 +83,10 @@ def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None
 
 
 def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, spec: ModelSpec,
-           loss: Loss = Loss.LINEAR, loss_scale_px: float = 1.0, distortion0: Distortion = Distortion()):
-    """Refine a starting calibration on every observation of ``session``.
+           loss: Loss = Loss.LINEAR, loss_scale_px: float = 1.0, distortion0: Distortion = Distortion(),
+           ftol: float = 1e-12):
+    """Refine a starting calibration on every observation of ``session`` (until the cost decreases by less
+    than ``ftol``, relative).
 
     Returns
     -------
@@ -103,7 +106,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
     model = ReprojectionModel(spec, observations, T_flange_camera0[:3, :3])
     _check_redundancy(model)
     x0 = model.pack(K0, distortion0, T_flange_camera0, points0[used])
-    return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px), used
+    return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px, ftol), used
 
 
 def _check_redundancy(model: ReprojectionModel) -> None:
@@ -146,10 +149,11 @@ def _spec(session: Session, options: RefineOptions) -> ModelSpec:
                      robot_noise=noise)
 
 
-def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions,
-                start: Refinement | None = None) -> Refinement:
+def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, start: Refinement | None = None,
+                ftol: float = 1e-12) -> Refinement:
     """Refine from the linear method or ``options.prior``, or, warm, from an earlier refinement ``start``
-    of the same session (its points and pose corrections too; its distortion model and noise may differ)."""
+    of the same session (its points and pose corrections too; its distortion model and noise may differ),
+    until the cost decreases by less than ``ftol`` (relative)."""
     spec = _spec(session, options)
     scale = options.loss_scale_px / spec.pixel_noise_px
     if start is not None:
@@ -157,13 +161,13 @@ def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions,
         model = ReprojectionModel(spec, old.obs, old.R_flange_camera0)
         _check_redundancy(model)
         x0 = model.pack(old.K(x), old.distortion(x), old.T_flange_camera(x), old.points(x), old.pose_corrections(x))
-        return Refinement(model, _fit(model, x0, options.loss, scale), start.used, start.warnings)
+        return Refinement(model, _fit(model, x0, options.loss, scale, ftol), start.used, start.warnings)
     K0, distortion0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
     if not options.skew:
         K0 = K0.copy()
         K0[0, 1] = 0.0
     model, fit, used = refine(session, K0, T_flange_camera0, spec=spec, loss=options.loss,
-                              loss_scale_px=options.loss_scale_px, distortion0=distortion0)
+                              loss_scale_px=options.loss_scale_px, distortion0=distortion0, ftol=ftol)
     if not used.all():
         warnings.append(CalibrationWarning(
             WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))

@@ -95,9 +95,8 @@ class GroupSystem:
             corrections = corrections + poses
         pixel, rotation, position = factors
         prior_squares = (corrections * self.prior) ** 2
-        camera, _ = normal.camera_covariance()
         S = model.n_stations
-        hat = (np.diagonal(camera)[model.n_calibration:].reshape(S, 6) * self.prior ** 2
+        hat = (normal.camera_variances()[model.n_calibration:].reshape(S, 6) * self.prior ** 2
                / np.array([rotation] * 3 + [position] * 3))
         r_rotation, r_position = 3 * S - hat[:, :3].sum(), 3 * S - hat[:, 3:].sum()
         total = 2 * model.obs.station.size + 6 * S - model.size
@@ -121,13 +120,13 @@ def pixel_share(system: GroupSystem) -> tuple[BlockNormal, dict[str, tuple[float
     """
     components = system.components((1.0, 1.0, 1.0), system.normal())
     squares, redundancy = components["pixel"]
-    factor = max(squares / redundancy, FLOOR ** 2) if redundancy > 0 else 1.0
+    factor = max(squares / redundancy, FLOOR ** 2) if redundancy > 0 else 1.0  # NaN (undetermined): 1
     return system.normal((factor, 1.0, 1.0)), components, factor
 
 
 def linearised_factors(system: GroupSystem, fixed: set[str], floors: tuple[float, float, float], *,
                        min_redundancy: float, iterations: int = 100,
-                       tolerance: float = 1e-3) -> tuple[tuple[float, float, float], set[str]]:
+                       tolerance: float = 1e-2) -> tuple[tuple[float, float, float], set[str], np.ndarray]:
     """Förstner's iteration at one linearisation point: re-solve the linearised problem with the current
     factors, re-estimate each free group's factor from its share of the residual and of the redundancy,
     until every share is within ``tolerance`` of 1.
@@ -150,17 +149,25 @@ def linearised_factors(system: GroupSystem, fixed: set[str], floors: tuple[float
     factors : tuple of float
         Each group's variance factor, ``GROUPS`` order.
     fixed : set of str
+    step : numpy.ndarray
+        The linearised solution's step from the linearisation point at the last factors (parameter units):
+        where to start the nonlinear problem at them.
     """
     fixed = set(fixed)
     factors = previous = np.ones(3)
+    step = np.zeros(system.model.size)
     for _ in range(iterations):
         normal = system.normal(tuple(factors))
         try:
-            step = normal.solve(0.0) / normal.scale
+            new_step = normal.solve(0.0) / normal.scale
         except np.linalg.LinAlgError:  # weights too far apart for the arithmetic: keep the last factors
             factors = previous
             break
-        components = system.components(tuple(factors), normal, step)
+        components = system.components(tuple(factors), normal, new_step)
+        if not all(np.isfinite(components[g][1]) for g in GROUPS):  # a singular system: keep the last factors
+            factors = previous
+            break
+        step = new_step
         if "pixel" not in fixed and components["pixel"][1] < min_redundancy:
             fixed.add("pixel")
             factors = previous = np.ones(3)
@@ -169,4 +176,4 @@ def linearised_factors(system: GroupSystem, fixed: set[str], floors: tuple[float
         previous, factors = factors, np.maximum(factors * shares, floors)
         if np.all(np.abs(shares - 1) < tolerance):
             break
-    return tuple(float(f) for f in factors), fixed
+    return tuple(float(f) for f in factors), fixed, step
