@@ -150,6 +150,11 @@ class FitReport:
         With ``robot_noise="auto"``: ``pixel_px``, ``position_mm``, ``rotation_deg`` estimated from the data,
         their standard errors (``*_std``; None where not estimated), and ``not_separable``, the groups kept at
         their start value.
+    start : dict or None
+        How the refinement was started: ``kind`` ``linear``, ``prior`` or ``global``; for ``global`` (no pure
+        translations, no prior) the search's ``candidates``, ``finalists``, ``agreeing`` (finalists that
+        reached the winner's calibration), ``gap`` (the best distinct optimum's RMS over the winner's) and
+        ``ambiguous``.
     structure : ResidualStructure or None
         Structure in the image residuals that the model lacks (a radial trend, per-station offsets), for
         the verdict (:mod:`selfcal.solvers.residual_structure`).
@@ -171,6 +176,7 @@ class FitReport:
     variance_components: dict[str, tuple[float, float]] | None = None
     noise_estimates: dict[str, float] | None = None
     structure: ResidualStructure | None = None
+    start: dict | None = None
 
     def automatic_settings(self) -> tuple[str, ...]:
         """One line for each setting chosen from the data, saying what was chosen and why."""
@@ -190,6 +196,12 @@ class FitReport:
                        if group in estimates["not_separable"] else " (at its floor: the data show less)")
                 parts.append(f"{label} {estimates[key]:.3g}{how}")
             lines.append("noise estimated from the data (variance components): " + "; ".join(parts))
+        if self.start and self.start["kind"] == "global":
+            start, gap = self.start, self.start["gap"]
+            lines.append(f"started by a global search (no pure translations, no prior): {start['candidates']} starts "
+                         f"(24 axis-aligned mounts x fields of view), {start['agreeing']} of the {start['finalists']} "
+                         "best reach this calibration; "
+                         + ("no other optimum found" if gap is None else f"the next optimum's RMS is {gap:.3g} times this one's"))
         return tuple(lines)
 
     def as_dict(self) -> dict:
@@ -206,7 +218,7 @@ class FitReport:
                     for group, (squares, redundancy) in self.variance_components.items()},
                 "noise_estimates": self.noise_estimates,
                 "structure": None if self.structure is None else self.structure.as_dict(),
-                "automatic_settings": list(self.automatic_settings())}
+                "start": self.start, "automatic_settings": list(self.automatic_settings())}
 
 
 @dataclass(frozen=True)

@@ -244,9 +244,12 @@ def test_prior_start_on_the_command_line(tmp_path):
     data = yaml.safe_load(path.read_text())
     data["stations"] = [s for s in data["stations"] if s["name"] == "ref" or s["name"].startswith("g")]
     path.write_text(yaml.safe_dump(data))
-    code, _, err = run("solve", path)
-    assert code == 2 and "--prior-intrinsics" in err
     truth = load_truth(path.with_suffix(".truth.json"))
+    # No pure translations and no prior: the global search starts it.
+    code, out, err = run("solve", path, "--json", "--skew", "free")
+    assert code == 0, err
+    assert json.loads(out)["fit"]["start"]["kind"] == "global"
+    assert np.allclose(json.loads(out)["K"], truth["K"], atol=1e-6)
     from scipy.spatial.transform import Rotation
     T = truth["T_flange_camera"]
     rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True) + [1.0, -2.0, 1.0]

@@ -93,18 +93,26 @@ COVERED = ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation
 
 
 @pytest.mark.slow
-def test_standard_errors_stay_calibrated_with_the_noise_estimated():
-    # The default settings (noise estimated, here with the lens model given): each parameter within one
-    # reported standard error in 60-76 % of the trials (68 % for a calibrated Gaussian error; 100 trials).
+def test_standard_errors_stay_calibrated_and_the_accuracy_is_that_of_the_true_noise():
+    # The default settings (noise estimated, lens model chosen), 100 trials: each parameter
+    # within one reported standard error in 60-76 % of them (68 % for a calibrated Gaussian error), and the
+    # hand-eye RMS errors within 10 % of those with the true noise and lens model given.
     from selfcal.lab.montecarlo import errors_of
 
-    inside = []
+    inside, errors_auto, errors_true = [], [], []
     for t in range(100):
         world, session, calibration = estimate(500 + 10 * t, 0.3, 0.5, 0.05)
         errors, std = errors_of(calibration.K, calibration.T_flange_camera, world), calibration.uncertainty.std
         inside.append([abs(errors[name]) < std[name] for name in COVERED])
+        given = calibrate(session, "refined", robot_noise=(0.5, 0.05), pixel_noise_px=0.3, distortion="none",
+                          prior=Prior(world.K, world.T_flange_camera))
+        truth = errors_of(given.K, given.T_flange_camera, world)
+        errors_auto.append([errors["rotation_deg"], errors["translation"]])
+        errors_true.append([truth["rotation_deg"], truth["translation"]])
     share = np.mean(inside, axis=0)
     assert np.all((0.6 <= share) & (share <= 0.76)), dict(zip(COVERED, share))
+    rms = lambda e: np.sqrt(np.mean(np.square(e), axis=0))  # noqa: E731
+    assert np.all(rms(errors_auto) <= 1.1 * rms(errors_true)), (rms(errors_auto), rms(errors_true))
 
 
 def test_stated_robot_noise_far_from_the_data_makes_the_verdict_poor():

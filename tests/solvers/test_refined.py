@@ -103,8 +103,6 @@ def general_only_world(seed=4):
 def test_prior_start_without_translations():
     world = general_only_world()
     session = world.to_session()
-    with pytest.raises(DegenerateError, match="prior"):
-        solve("refined", session)
     K = world.K.copy()
     K[0, 0] *= 1.04
     K[1, 1] *= 0.97
@@ -115,6 +113,7 @@ def test_prior_start_without_translations():
     calibration = solve("refined", session, prior=Prior(K=K, T_flange_camera=T))
     assert_exact(calibration, world)
     assert calibration.motion_groups["general"] == tuple(world.names[1:])
+    assert calibration.fit.start == {"kind": "prior"}
 
 
 def test_standard_errors_are_consistent_with_the_covariance():

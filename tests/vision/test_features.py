@@ -16,7 +16,6 @@ pytestmark = pytest.mark.needs_cv2
 
 from helpers import assert_within_standard_errors, run_cli as run
 from selfcal.camera import Distortion, project
-from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.io.pose_files import natural_key
 from selfcal.io.session_file import load_session
@@ -98,12 +97,25 @@ def test_pixel_seeds_pick_the_nearest_tracks(wall):
     assert reference.shape == (2, 2) and np.all(np.linalg.norm(reference - truth, axis=1) < 3)
 
 
-def test_without_translations_a_prior_is_needed(wall):
+def test_general_motions_only_extract_and_solve_without_a_prior(wall):
+    # No pure translations: the global search starts the trackers' rough calibrations and the solve.
     folder, paths, _ = wall
     general = [NAMES.index(n) for n in ("ref", "g1", "g2", "g3", "g4")]
     chosen = [paths[i] for i in general]
-    with pytest.raises(InputError, match="prior-intrinsics"):
-        extract(chosen, WORLD.T_base_flange[general], length_unit="mm", detector="features", session_dir=folder)
+    session = extract(chosen, WORLD.T_base_flange[general], length_unit="mm", detector="features",
+                      session_dir=folder).session
+    assert session.n_points >= 50
+    spread = spread_against_the_truth(session)
+    assert np.sqrt(np.nanmean(spread**2)) < 0.2 and np.nanquantile(spread, 0.99) < 0.6
+    calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.1)
+    assert calibration.fit.start["kind"] == "global"
+    assert abs(calibration.intrinsics.fu / WORLD.K[0, 0] - 1) < 0.01
+
+
+def test_without_translations_a_prior_still_starts_it(wall):
+    folder, paths, _ = wall
+    general = [NAMES.index(n) for n in ("ref", "g1", "g2", "g3", "g4")]
+    chosen = [paths[i] for i in general]
     K = WORLD.K.copy()
     K[0, 0] *= 1.03
     K[1, 1] *= 0.98

@@ -168,6 +168,22 @@ def test_kuka3_all_images_with_no_flags_at_least_as_close_as_the_best_flags(kuka
     assert flags.verdict == "good" and calibration.verdict == "good"
 
 
+def test_kuka3_without_pure_translations_no_prior_no_flags(kuka3, tmp_path):
+    # The 12 stations that share the reference's orientation left out: rotations, general motions and one
+    # translation (18), too few for the linear start. The global search starts the refinement.
+    folder, poses, _, reference = kuka3
+    park = reference.T_flange_camera["park"]
+    numbers = (11, 12, 13, 14, *range(15, 24), 26, 27, 28, 29)
+    session = extract_stations(folder, "{:02d}.png", poses, numbers, KUKA_CHARUCO, "auto:20", tmp_path)
+    calibration = calibrate(session)
+    assert calibration.motion_groups["translations"] == ("18",)
+    assert calibration.fit.start["kind"] == "global" and not calibration.fit.start["ambiguous"]
+    rotation, translation = hand_eye_error(calibration, park)
+    assert rotation < 0.2 and translation < 5.0
+    assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
+    assert calibration.verdict == "good"
+
+
 def test_kuka3_undistorted_points_without_robot_noise_are_flagged(kuka3):
     # Without the robot's pose noise in the model the residuals (about 1.4 px) are far above the corners'
     # noise, and the verdict says so.
@@ -235,6 +251,11 @@ def test_visp_general_motions_from_a_rough_prior(tmp_path):
     assert calibrate(session, "refined", prior=prior, pixel_noise_px=0.2, robot_noise=None).verdict == "failed"
     calibration = calibrate(session, "refined", prior=prior, pixel_noise_px=0.2, robot_noise=(0.5, 0.05))
     assert calibration.motion_groups["general"] == tuple(s.name for s in session.stations[1:])
+    # No prior, no flags: the global search finds the same calibration (the prior only numbered the corners).
+    found = calibrate(session)
+    assert found.fit.start["kind"] == "global"
+    assert abs(found.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01
+    assert rotation_difference_deg(found.T_flange_camera[:3, :3], published[:3, :3]) < 0.5
     assert abs(calibration.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01
     assert np.allclose([calibration.intrinsics.u0, calibration.intrinsics.v0], VISP_K[:2, 2], atol=5.0)
     assert rotation_difference_deg(calibration.T_flange_camera[:3, :3], published[:3, :3]) < 0.5

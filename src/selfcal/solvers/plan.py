@@ -113,17 +113,23 @@ def check_rotation_axes(rotations: list[Motion]) -> None:
             "the hand-eye translation along that axis cannot be determined; rotate about a second axis")
 
 
+def check_flange_moves(plan: MotionPlan, reason: str) -> None:
+    """Refuse, with ``reason`` first, a session whose flange barely moves at all: the lengths may be in metres
+    written as millimetres."""
+    largest_mm = length_to_mm(max((m.displacement for m in plan.motions), default=0.0), plan.length_unit)
+    if largest_mm < UNIT_HINT_MM:
+        raise DegenerateError(f"{reason}; the flange moves by at most {largest_mm:.3g} mm between stations, "
+                              "which no calibration can use: if the poses are in metres, the session must "
+                              "say units.length: m")
+
+
 def check_linear_plan(plan: MotionPlan) -> None:
     """The refusals of the linear methods: enough translations and rotations, none degenerate. When the
     flange barely moves at all, the refusal says that the lengths may be in metres written as millimetres."""
     try:
         check_translations(plan.translations)
     except DegenerateError as error:
-        largest_mm = length_to_mm(max((m.displacement for m in plan.motions), default=0.0), plan.length_unit)
-        if largest_mm < UNIT_HINT_MM:
-            raise DegenerateError(f"{error}; the flange moves by at most {largest_mm:.3g} mm between stations, "
-                                  "which no calibration can use: if the poses are in metres, the session must "
-                                  "say units.length: m") from None
+        check_flange_moves(plan, str(error))
         raise
     check_rotation_axes(plan.rotating)
 

@@ -22,12 +22,13 @@ from selfcal.errors import DegenerateError
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Downweighted, FitReport, Residuals, WarningKind
 from selfcal.session import Session
+from selfcal.solvers.global_start import global_start
 from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.lm import levenberg_marquardt
+from selfcal.solvers.lm import LMResult, levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.normal_equations import reprojection_normal
 from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
-from selfcal.solvers.plan import points_outside_image
+from selfcal.solvers.plan import check_flange_moves, points_outside_image
 from selfcal.solvers.residual_structure import residual_structure
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
@@ -70,16 +71,19 @@ def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float, fto
 
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
+    """``K, distortion, T_flange_camera, warnings, start``: from the prior, the linear method, or (without
+    enough pure translations and rotations) the global search of :mod:`selfcal.solvers.global_start`."""
     if prior is not None:
-        return prior.K, prior.distortion, prior.T_flange_camera, points_outside_image(session)
-    try:
-        linear = solve_linear(session, plan)
-    except DegenerateError as error:
-        if len(plan.translations) < 3 or len(plan.rotating) < 2:
-            raise DegenerateError(f"{error}; without enough pure translations and rotations, start the "
-                                  "refinement from a prior (--prior-intrinsics and --prior-mount)") from None
-        raise
-    return linear.K, Distortion(), linear.T_flange_camera, list(linear.warnings)
+        return prior.K, prior.distortion, prior.T_flange_camera, points_outside_image(session), {"kind": "prior"}
+    if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
+        try:
+            linear = solve_linear(session, plan)
+            return linear.K, Distortion(), linear.T_flange_camera, list(linear.warnings), {"kind": "linear"}
+        except DegenerateError:
+            pass  # coplanar translations, parallel axes: the global search still may start it
+    check_flange_moves(plan, "no start for the refinement")
+    start = global_start(session)
+    return start.K, Distortion(), start.T_flange_camera, points_outside_image(session), start.as_dict()
 
 
 def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, spec: ModelSpec,
@@ -129,12 +133,16 @@ class Refinement:
         The session's points the model carries.
     warnings : list of CalibrationWarning
         From the start (the linear method's).
+    start : dict
+        How the refinement was started (``kind``: ``linear``, ``prior`` or ``global``, and the global
+        search's counts).
     """
 
     model: ReprojectionModel
-    fit: object
+    fit: LMResult
     used: np.ndarray
-    warnings: list
+    warnings: list[CalibrationWarning]
+    start: dict
 
 
 def _spec(session: Session, options: RefineOptions) -> ModelSpec:
@@ -161,8 +169,9 @@ def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, star
         model = ReprojectionModel(spec, old.obs, old.R_flange_camera0)
         _check_redundancy(model)
         x0 = model.pack(old.K(x), old.distortion(x), old.T_flange_camera(x), old.points(x), old.pose_corrections(x))
-        return Refinement(model, _fit(model, x0, options.loss, scale, ftol), start.used, start.warnings)
-    K0, distortion0, T_flange_camera0, warnings = _initial_calibration(session, plan, options.prior)
+        return Refinement(model, _fit(model, x0, options.loss, scale, ftol), start.used, start.warnings,
+                          start.start)
+    K0, distortion0, T_flange_camera0, warnings, how = _initial_calibration(session, plan, options.prior)
     if not options.skew:
         K0 = K0.copy()
         K0[0, 1] = 0.0
@@ -172,7 +181,7 @@ def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, star
         warnings.append(CalibrationWarning(
             WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
             + " are seen at fewer than two stations; refinement does not use them"))
-    return Refinement(model, fit, used, warnings)
+    return Refinement(model, fit, used, warnings, how)
 
 
 def _scatter_points(points: np.ndarray, used: np.ndarray) -> np.ndarray:
@@ -230,7 +239,7 @@ def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, r
                        loss_scale_px=options.loss_scale_px, skew="free" if options.skew else "zero",
                        distortion=str(options.distortion),
                        robot_noise=None if options.robot_noise is None else tuple(options.robot_noise),
-                       variance_components=components,
+                       variance_components=components, start=refinement.start,
                        structure=residual_structure(residual_px, model.obs.uv, model.K(x)[:2, 2], model.obs.station))
     return Calibration(
         method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),

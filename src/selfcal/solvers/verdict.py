@@ -126,6 +126,10 @@ def _structure_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
     """What the residuals say the model lacks: a radial trend (the lens), per-station offsets or pose
     corrections out of proportion to the stated robot noise (the robot)."""
     reasons = []
+    if fit.start and fit.start.get("ambiguous"):
+        reasons.append(f"the global search found another calibration whose RMS is only {fit.start['gap']:.3g} times "
+                       "this one's: the optimum may not be the global one; give a prior (--prior-intrinsics, "
+                       "--prior-mount) or add pure translations")
     structure, material = fit.structure, max(fit.noise_estimate_px / 2, IMMATERIAL_PX)
     if structure is not None:
         if structure.radial_f > thresholds.structure_f_poor and structure.radial_px > material:

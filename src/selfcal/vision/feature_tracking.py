@@ -6,7 +6,8 @@ through the robot's recorded motion:
 1. **Start.** With pure translations and rotations, RANSAC over the tracks: the linear method on
    :data:`START_SAMPLE` random tracks seen at the reference, the translations and the rotations; the sample
    whose calibration places the most tracks within :data:`START_GATE_PX` (wide: the lens is not modelled
-   yet) wins. Without them, the prior (``--prior-intrinsics``, ``--prior-mount``). Then ``refined`` with a
+   yet) wins. Without them, the prior (``--prior-intrinsics``, ``--prior-mount``), or without one the global
+   search of :mod:`selfcal.solvers.global_start` on the best-seen tracks. Then ``refined`` with a
    Huber loss and ``k1k2`` distortion on the winning tracks.
 2. **Growth.** Every track is triangulated through the current calibration; an observation farther than
    the gate (:func:`gate_of`) from its prediction is dropped (the worst first, until the track agrees with itself); every
@@ -165,10 +166,7 @@ class FeatureTracker:
         plan = MotionPlan.of(session)
         if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
             return self._calibrate(*self._ransac_linear(plan))
-        if self.prior is None:
-            raise InputError(f"the session has {len(plan.translations)} pure translation(s) and {len(plan.rotating)} "
-                             "rotating motion(s) from the reference; natural features need three and two to start, "
-                             "or a prior (--prior-intrinsics and --prior-mount)")
+        # the prior, or without one refined's global search (selfcal.solvers.global_start) on the best-seen tracks
         return self._calibrate(self._well_seen(ROUGH_TRACKS), self.prior)
 
     def _ransac_linear(self, plan: MotionPlan) -> tuple[np.ndarray, Prior]:

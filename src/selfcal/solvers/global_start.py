@@ -1,0 +1,176 @@
+"""A start for ``refined`` without pure translations and without priors: a structured multi-start.
+
+Cameras are mounted in a few orientations: the candidates are the 24 axis-aligned mount rotations (the
+camera's axes along the flange's, either way) times :data:`FIELDS_OF_VIEW` (the horizontal field of view
+setting ``fu = fv``), the principal point at the image centre and the camera at the flange origin. Each is
+scored by a cheap pre-fit — Levenberg-Marquardt on the reprojection error of at most :data:`PREFIT_POINTS`
+of the best-seen points, poses taken as exact, no distortion, :data:`SCREEN_ITERATIONS` iterations — and
+the :data:`FINALISTS` best are pre-fitted to convergence, with the robot's pose noise modelled. The lowest RMS wins; the finalists that reach
+the same calibration (rotation within 0.5 deg, fu within 1 %) count as agreeing, and the RMS of the best
+distinct one against the winner's is the gap: below :data:`AMBIGUOUS_GAP` the global optimum is not
+certain, and the verdict says so.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from selfcal.camera import Distortion
+from selfcal.errors import DegenerateError
+from selfcal.geometry import make_transform, rotation_difference_deg
+from selfcal.session import Session
+from selfcal.solvers.lm import levenberg_marquardt
+from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.normal_equations import reprojection_normal
+from selfcal.solvers.triangulation import triangulate_points
+from selfcal.units import mm_to_length
+
+#: Horizontal fields of view of the focal-length candidates (deg).
+FIELDS_OF_VIEW = (30.0, 50.0, 70.0, 95.0)
+#: Points the pre-fit uses at most (the best-seen ones).
+PREFIT_POINTS = 20
+#: Iterations of the screening pre-fit, and how many candidates go on to a converged pre-fit.
+SCREEN_ITERATIONS, FINALISTS = 8, 6
+#: The finalists' pre-fit models the robot's pose noise (mm, deg): a real robot's poses, taken as exact, can
+#: pull the fit away from the right camera (visp-eye-in-hand does, from the truth itself).
+FINALIST_ROBOT_NOISE = (0.5, 0.05)
+#: A distinct optimum whose RMS is below this many times the winner's makes the start ambiguous.
+AMBIGUOUS_GAP = 2.0
+#: A pre-fit is kept only with a horizontal field of view in this range (deg) and the principal point in the
+#: image: outside it the pre-fit has run into a degenerate camera, not a calibration.
+PLAUSIBLE_FOV = (10.0, 150.0)
+
+
+@dataclass(frozen=True)
+class GlobalStart:
+    """Where the multi-start began the refinement.
+
+    Attributes
+    ----------
+    K : numpy.ndarray, shape (3, 3)
+    T_flange_camera : numpy.ndarray, shape (4, 4)
+        The winner's pre-fit.
+    candidates : int
+        Starts screened.
+    agreeing : int
+        Finalists that reached the winner's calibration.
+    finalists : int
+    gap : float
+        RMS of the best distinct optimum over the winner's (infinity when every finalist agrees).
+    """
+
+    K: np.ndarray
+    T_flange_camera: np.ndarray
+    candidates: int
+    agreeing: int
+    finalists: int
+    gap: float
+
+    @property
+    def ambiguous(self) -> bool:
+        return self.gap < AMBIGUOUS_GAP
+
+    def as_dict(self) -> dict:
+        return {"kind": "global", "candidates": self.candidates, "finalists": self.finalists,
+                "agreeing": self.agreeing, "gap": self.gap if np.isfinite(self.gap) else None,
+                "ambiguous": self.ambiguous}
+
+
+def axis_aligned_rotations() -> np.ndarray:
+    """The 24 rotations that map the coordinate axes onto the coordinate axes, ``(24, 3, 3)``."""
+    out = []
+    for order in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            R = np.zeros((3, 3))
+            R[range(3), order] = signs
+            if np.linalg.det(R) > 0:
+                out.append(R)
+    return np.array(out)
+
+
+def _image_size(session: Session) -> tuple[float, float]:
+    if session.image_size is not None:
+        return float(session.image_size[0]), float(session.image_size[1])
+    observed = session.points_px[np.all(np.isfinite(session.points_px), axis=-1)]
+    return float(observed[:, 0].max() * 1.05), float(observed[:, 1].max() * 1.05)
+
+
+def _plausible(K: np.ndarray, width: float, height: float) -> bool:
+    fov = np.degrees(2 * np.arctan(width / 2 / np.array([K[0, 0], K[1, 1] * width / height])))
+    return (bool(np.all((PLAUSIBLE_FOV[0] <= fov) & (fov <= PLAUSIBLE_FOV[1])))
+            and 0 <= K[0, 2] <= width and 0 <= K[1, 2] <= height)
+
+
+def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_flange_camera: np.ndarray,
+            iterations: int, size: tuple[float, float]):
+    """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start or
+    ends at an implausible camera."""
+    points = triangulate_points(K, np.zeros(4), model.obs.T_base_flange @ T_flange_camera, points_px)
+    if not np.all(np.isfinite(points)):
+        return None
+    x0 = model.pack(K, Distortion(), T_flange_camera, points)
+    try:
+        with np.errstate(all="ignore"):
+            fit = levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0,
+                                      max_iterations=iterations, ftol=1e-10)
+    except (ValueError, np.linalg.LinAlgError):  # a start that runs into non-finite numbers is no start
+        return None
+    rms = float(np.sqrt(2 * fit.cost / len(fit.fun)))
+    return (rms, fit.x) if np.isfinite(rms) and _plausible(model.K(fit.x), *size) else None
+
+
+def global_start(session: Session) -> GlobalStart:
+    """Search the candidates of the module docstring for the start of ``session``'s refinement.
+
+    Raises
+    ------
+    DegenerateError
+        When fewer than two points are seen at two or more stations, or no candidate can be started.
+    """
+    seen = np.all(np.isfinite(session.points_px), axis=-1)
+    counts = seen.sum(axis=0)
+    usable = np.flatnonzero(counts >= 2)
+    if len(usable) < 2:
+        raise DegenerateError("fewer than two points are seen at two or more stations: nothing to start from")
+    chosen = usable[np.argsort(-counts[usable], kind="stable")[:PREFIT_POINTS]]
+    points_px = session.points_px[:, chosen]
+    observations = Observations.from_points(points_px, session.T_base_flange)
+    model = None
+    width, height = _image_size(session)
+    starts = []
+    for fov in FIELDS_OF_VIEW:
+        f = width / 2 / np.tan(np.radians(fov) / 2)
+        K = np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
+        for R in axis_aligned_rotations():
+            starts.append((K, make_transform(R, np.zeros(3))))
+    screened = []
+    for K, T in starts:
+        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0), observations, T[:3, :3])
+        result = _prefit(model, points_px, K, T, SCREEN_ITERATIONS, (width, height))
+        if result is not None:
+            screened.append((result[0], model, result[1]))
+    if not screened:
+        raise DegenerateError("no start of the global search could triangulate the points: start the refinement "
+                              "from a prior (--prior-intrinsics and --prior-mount)")
+    screened.sort(key=lambda item: item[0])
+    finals = []
+    robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
+    for _, screen, x in screened[:FINALISTS]:
+        K, T = screen.K(x), screen.T_flange_camera(x)
+        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, robot_noise=robot_noise), observations, T[:3, :3])
+        result = _prefit(model, points_px, K, T, 100, (width, height))
+        if result is not None:
+            finals.append((result[0], model.K(result[1]), model.T_flange_camera(result[1])))
+    if not finals:
+        raise DegenerateError("no start of the global search converged to a plausible camera: start the refinement "
+                              "from a prior (--prior-intrinsics and --prior-mount)")
+    finals.sort(key=lambda item: item[0])
+    best_rms, best_K, best_T = finals[0]
+    same = [abs(K[0, 0] / best_K[0, 0] - 1) < 0.01 and rotation_difference_deg(T[:3, :3], best_T[:3, :3]) < 0.5
+            for _, K, T in finals]
+    distinct = [rms for (rms, _, _), agree in zip(finals, same) if not agree]
+    gap = distinct[0] / max(best_rms, 1e-12) if distinct else float("inf")
+    return GlobalStart(best_K, best_T, len(starts), int(sum(same)), len(finals), float(gap))
