@@ -4,8 +4,8 @@
 
 Random worlds of general motions only (no pure translations or rotations; random mounts and focal lengths),
 noise-free and at 0.5 px with 0.2 mm / 0.02 deg robot noise: the time of the global search alone
-(:func:`selfcal.solvers.global_start.global_start`) and of the whole default ``calibrate``, and whether the
-search found the true mount (within 5 deg). Medians over ``--repeat`` runs.
+(:func:`selfcal.solvers.global_start.global_start`) and of the whole default ``calibrate``, the search's
+pre-fit mount error and the calibration's. Medians over ``--repeat`` runs.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    print("| stations | points | noise | global search s | calibrate s | mount found |")
+    print("| stations | points | noise | global search s | calibrate s | mount error: pre-fit, calibration (deg) |")
     print("|---|---|---|---|---|---|")
     for stations, points in SIZES:
         world = random_world(np.random.default_rng(stations), n_points=points, n_translations=0, n_rotations=0,
@@ -41,11 +41,12 @@ def main():
                 found = global_start(session)
                 search.append(time.perf_counter() - start)
                 start = time.perf_counter()
-                calibrate(session)
+                calibration = calibrate(session)
                 whole.append(time.perf_counter() - start)
-            error = rotation_difference_deg(found.T_flange_camera[:3, :3], world.T_flange_camera[:3, :3])
+            errors = [rotation_difference_deg(T[:3, :3], world.T_flange_camera[:3, :3])
+                      for T in (found.T_flange_camera, calibration.T_flange_camera)]
             print(f"| {stations} | {points} | {label} | {np.median(search):.2f} | {np.median(whole):.2f} | "
-                  f"{'yes' if error < 5 else 'no'} ({error:.2g} deg) |")
+                  f"{errors[0]:.2g}, {errors[1]:.2g} ({calibration.verdict}) |")
 
 
 if __name__ == "__main__":

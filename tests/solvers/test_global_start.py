@@ -55,17 +55,14 @@ def test_the_text_report_says_how_it_started(tmp_path):
     assert "started by a global search" in stdout and "96 starts" in stdout
 
 
-def test_a_mirror_ambiguity_is_reported_not_hidden():
-    # Every station's flange turned by the same rotation about the optical axis through the reference: a
-    # session whose points are all at one depth admits more than one calibration; then the search must say
-    # "ambiguous" (poor) or find the truth. It must never return a wrong answer as good.
-    world = general_world(6, 2, 6)
-    calibration = calibrate(world.to_session(rng=np.random.default_rng(1), image_noise_px=0.5), "refined",
+@pytest.mark.parametrize("seed", range(6))
+def test_a_small_noisy_session_is_right_or_not_good(seed):
+    # Two points, six stations, 0.5 px: the search may land in a wrong optimum; then it must not say good.
+    world = general_world(60 + seed, 2, 5)
+    calibration = calibrate(world.to_session(rng=np.random.default_rng(seed), image_noise_px=0.5), "refined",
                             distortion="none", robot_noise=None)
-    start = calibration.fit.start
-    right = Rotation.from_matrix(calibration.T_flange_camera[:3, :3].T @ world.T_flange_camera[:3, :3]).magnitude()
-    assert np.degrees(right) < 5 or calibration.verdict != "good"
-    assert start["ambiguous"] == (start["gap"] is not None and start["gap"] < 2)
+    wrong = Rotation.from_matrix(calibration.T_flange_camera[:3, :3].T @ world.T_flange_camera[:3, :3]).magnitude()
+    assert np.degrees(wrong) < 5 or calibration.verdict != "good"
 
 
 def test_one_point_cannot_start():

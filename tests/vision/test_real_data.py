@@ -184,6 +184,20 @@ def test_kuka3_without_pure_translations_no_prior_no_flags(kuka3, tmp_path):
     assert calibration.verdict == "good"
 
 
+def test_kuka3_room_without_pure_translations_no_prior_no_flags(kuka3, tmp_path):
+    # The hardest case of the target-free promise: no board, no pure translations, no prior, no flags.
+    folder = folder_or_skip("rwhe-kuka3-noboard")
+    _, poses, _, reference = kuka3
+    numbers = (11, 12, 13, 14, *range(15, 24), 26, 27, 28, 29)
+    session = extract_stations(folder, "{:02d}.png", poses, numbers, "features", None, tmp_path)
+    calibration = calibrate(session)
+    assert calibration.fit.start["kind"] == "global" and not calibration.fit.start["ambiguous"]
+    rotation, translation = hand_eye_error(calibration, reference.T_flange_camera["park"])
+    assert rotation < 0.3 and translation < 5.0
+    assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
+    assert calibration.verdict == "good"
+
+
 def test_kuka3_undistorted_points_without_robot_noise_are_flagged(kuka3):
     # Without the robot's pose noise in the model the residuals (about 1.4 px) are far above the corners'
     # noise, and the verdict says so.

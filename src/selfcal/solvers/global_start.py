@@ -5,7 +5,8 @@ camera's axes along the flange's, either way) times :data:`FIELDS_OF_VIEW` (the 
 setting ``fu = fv``), the principal point at the image centre and the camera at the flange origin. Each is
 scored by a cheap pre-fit — Levenberg-Marquardt on the reprojection error of at most :data:`PREFIT_POINTS`
 of the best-seen points, poses taken as exact, no distortion, :data:`SCREEN_ITERATIONS` iterations — and
-the :data:`FINALISTS` best are pre-fitted to convergence, with the robot's pose noise modelled. The lowest RMS wins; the finalists that reach
+the :data:`FINALISTS` best are pre-fitted to convergence, with the robot's pose noise, a radial ``k1`` and
+a Huber loss (:data:`HUBER_PX`) in the model. The lowest RMS wins; the finalists that reach
 the same calibration (rotation within 0.5 deg, fu within 1 %) count as agreeing, and the RMS of the best
 distinct one against the winner's is the gap: below :data:`AMBIGUOUS_GAP` the global optimum is not
 certain, and the verdict says so.
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from selfcal.camera import Distortion
+from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
 from selfcal.geometry import make_transform, rotation_difference_deg
 from selfcal.session import Session
@@ -37,6 +38,8 @@ SCREEN_ITERATIONS, FINALISTS = 8, 6
 #: The finalists' pre-fit models the robot's pose noise (mm, deg): a real robot's poses, taken as exact, can
 #: pull the fit away from the right camera (visp-eye-in-hand does, from the truth itself).
 FINALIST_ROBOT_NOISE = (0.5, 0.05)
+#: The finalists' pre-fit: a Huber loss at this many pixels (natural-feature tracks carry wrong matches).
+HUBER_PX = 3.0
 #: A distinct optimum whose RMS is below this many times the winner's makes the start ambiguous.
 AMBIGUOUS_GAP = 2.0
 #: A pre-fit is kept only with a horizontal field of view in this range (deg) and the principal point in the
@@ -105,17 +108,21 @@ def _plausible(K: np.ndarray, width: float, height: float) -> bool:
 
 
 def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_flange_camera: np.ndarray,
-            iterations: int, size: tuple[float, float]):
+            iterations: int, size: tuple[float, float], robust: bool = False):
     """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start or
     ends at an implausible camera."""
     points = triangulate_points(K, np.zeros(4), model.obs.T_base_flange @ T_flange_camera, points_px)
     if not np.all(np.isfinite(points)):
         return None
     x0 = model.pack(K, Distortion(), T_flange_camera, points)
+    if robust:  # Huber at HUBER_PX by reweighting (selfcal.solvers.lm); scipy's cost, comparable across starts
+        normal = lambda x, r: reprojection_normal(model, x, np.minimum(1.0, HUBER_PX / np.maximum(np.abs(r), 1e-300)), r)  # noqa: E731
+        cost = lambda r: 0.5 * float(np.sum(np.where(np.abs(r) <= HUBER_PX, r * r, 2 * HUBER_PX * np.abs(r) - HUBER_PX ** 2)))  # noqa: E731
+    else:
+        normal, cost = (lambda x, r: reprojection_normal(model, x, residuals=r)), None
     try:
         with np.errstate(all="ignore"):
-            fit = levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0,
-                                      max_iterations=iterations, ftol=1e-10)
+            fit = levenberg_marquardt(model.residuals, normal, x0, cost=cost, max_iterations=iterations, ftol=1e-10)
     except (ValueError, np.linalg.LinAlgError):  # a start that runs into non-finite numbers is no start
         return None
     rms = float(np.sqrt(2 * fit.cost / len(fit.fun)))
@@ -160,8 +167,9 @@ def global_start(session: Session) -> GlobalStart:
     robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
     for _, screen, x in screened[:FINALISTS]:
         K, T = screen.K(x), screen.T_flange_camera(x)
-        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, robot_noise=robot_noise), observations, T[:3, :3])
-        result = _prefit(model, points_px, K, T, 100, (width, height))
+        model = ReprojectionModel(ModelSpec(distortion=DistortionModel.K1, pixel_noise_px=1.0, robot_noise=robot_noise),
+                                  observations, T[:3, :3])
+        result = _prefit(model, points_px, K, T, 100, (width, height), robust=True)
         if result is not None:
             finals.append((result[0], model.K(result[1]), model.T_flange_camera(result[1])))
     if not finals:
