@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from selfcal.errors import DegenerateError
 from selfcal.session import Session, Station
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
