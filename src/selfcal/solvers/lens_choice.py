@@ -2,7 +2,8 @@
 
 The candidates ``none``, ``k1``, ``k1k2`` and ``k1k2p1p2`` are refined in turn, each started from the
 previous one's solution (its points and pose corrections too), to a tolerance that is enough to compare
-them (:data:`SCREENING_FTOL`); the chosen one is then refined to the end. Each is scored by the Bayesian information criterion
+them (:data:`SCREENING_FTOL`); the chosen one is then refined to the end. Each is scored by the Bayesian
+information criterion
 
     BIC_m = RSS_m / sigma^2 + k_m ln(n),
 

@@ -12,9 +12,9 @@ The lens model is chosen once, at the start values (:mod:`selfcal.solvers.lens_c
 
 A group whose redundancy is below :data:`MIN_REDUNDANCY` cannot be separated from the others (too few
 stations or points): its standard deviation stays at the start value and the result says so in a warning.
-No standard deviation goes below :data:`~selfcal.solvers.variance_components.FLOOR` times its start value (exact, simulated data would drive
-it to 0). The standard
-error of an estimated standard deviation is ``sigma / sqrt(2 r)``.
+No standard deviation goes below :data:`~selfcal.solvers.variance_components.FLOOR` times its start value
+(exact, simulated data would drive it to 0). The standard error of an estimated standard deviation is
+``sigma / sqrt(2 r)``.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def solve_refined_auto(session: Session, plan: MotionPlan, options: Options = Re
     for group, name in (("pixel", "pixel_px"), ("position", "position_mm"), ("rotation", "rotation_deg")):
         estimates[name] = sigma[group]
         redundancy = components[group][1]
-        estimates[f"{name}_std"] = (None if group in fixed or redundancy <= 0 else
+        estimates[f"{name}_std"] = (None if group in fixed or not redundancy > 0 else  # NaN: undetermined
                                     float(sigma[group] / np.sqrt(2 * redundancy)))
     report = dataclasses.replace(calibration.fit, noise_estimates=estimates,
                                  distortion_choice=chosen.fit.distortion_choice,
