@@ -45,9 +45,12 @@ def demo(image_noise, seed, out, no_images):
         if out:
             click.echo(f"session {session_path}, truth {truth_path}")
         click.echo("")
-        for method, options in (("sun2017", {}), ("linear", {}), ("refined", {"skew": True})):
+        # refined: skew free (the paper's camera has skew 0.01 px) and the poses exact, as the simulated robot's are
+        # (six stations cannot estimate a robot's noise; the default would assume 0.5 mm / 0.05 deg)
+        for method, options in (("sun2017", {}), ("linear", {}), ("refined", {"skew": True, "robot_noise": None})):
             calibration = calibrate(session, method, pixel_noise_px=max(image_noise, 0.1), **options)
-            note = " (skew free: the paper's camera has skew 0.01 px)" if method == "refined" else ""
+            note = (" (skew free: the paper's camera has skew 0.01 px; --robot-noise none: the simulated robot is "
+                    "exact)" if method == "refined" else "")
             click.echo(f"method {method}{note}: verdict {calibration.verdict}")
             click.echo(format_comparison(calibration, K_true=world.K, T_flange_camera_true=world.T_flange_camera))
             click.echo("")
