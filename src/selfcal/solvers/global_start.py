@@ -23,9 +23,9 @@ from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
 from selfcal.geometry import make_transform, rotation_difference_deg
 from selfcal.session import Session
-from selfcal.solvers.lm import levenberg_marquardt
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.normal_equations import reprojection_normal
+from selfcal.solvers.options import Loss
+from selfcal.solvers.robust import fit_reprojection
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.units import mm_to_length
 
@@ -115,14 +115,10 @@ def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_fl
     if not np.all(np.isfinite(points)):
         return None
     x0 = model.pack(K, Distortion(), T_flange_camera, points)
-    if robust:  # Huber at HUBER_PX by reweighting (selfcal.solvers.lm); scipy's cost, comparable across starts
-        normal = lambda x, r: reprojection_normal(model, x, np.minimum(1.0, HUBER_PX / np.maximum(np.abs(r), 1e-300)), r)  # noqa: E731
-        cost = lambda r: 0.5 * float(np.sum(np.where(np.abs(r) <= HUBER_PX, r * r, 2 * HUBER_PX * np.abs(r) - HUBER_PX ** 2)))  # noqa: E731
-    else:
-        normal, cost = (lambda x, r: reprojection_normal(model, x, residuals=r)), None
+    loss = Loss.HUBER if robust else Loss.LINEAR  # the robust cost is scipy's, comparable across starts
     try:
         with np.errstate(all="ignore"):
-            fit = levenberg_marquardt(model.residuals, normal, x0, cost=cost, max_iterations=iterations, ftol=1e-10)
+            fit = fit_reprojection(model, x0, loss, HUBER_PX, ftol=1e-10, max_iterations=iterations)
     except (ValueError, np.linalg.LinAlgError):  # a start that runs into non-finite numbers is no start
         return None
     rms = float(np.sqrt(2 * fit.cost / len(fit.fun)))
@@ -145,7 +141,6 @@ def global_start(session: Session) -> GlobalStart:
     chosen = usable[np.argsort(-counts[usable], kind="stable")[:PREFIT_POINTS]]
     points_px = session.points_px[:, chosen]
     observations = Observations.from_points(points_px, session.T_base_flange)
-    model = None
     width, height = _image_size(session)
     starts = []
     for fov in FIELDS_OF_VIEW:

@@ -334,14 +334,14 @@ class ReprojectionModel:
         return J
 
     def normal_blocks(self, x: np.ndarray, weights: np.ndarray | None = None,
-                      residuals: np.ndarray | None = None) -> NormalBlocks:
+                      residuals: np.ndarray | None = None, jacobian: JacobianBlocks | None = None) -> NormalBlocks:
         """``J^T W J`` and ``J^T W r`` of the whitened residuals by blocks, for residual weights ``W``
         (one per residual, default 1): the camera side (calibration, then pose corrections) dense, each
         point's 3 x 3 block apart. Time and memory grow linearly with the points. ``residuals`` are
-        :meth:`residuals` at ``x`` when the caller has them already."""
+        :meth:`residuals` at ``x`` and ``jacobian`` :meth:`jacobian_blocks` when the caller has them already."""
         obs = self.obs
         r = self.residuals(x) if residuals is None else residuals
-        blocks = self.jacobian_blocks(x)
+        blocks = self.jacobian_blocks(x) if jacobian is None else jacobian
         M, S, N = len(obs.station), self.n_stations, self.obs.n_points
         w = np.ones(len(r)) if weights is None else np.asarray(weights, dtype=float)
         w_pixel = w[: 2 * M].reshape(M, 2, 1)

@@ -137,5 +137,10 @@ def reprojection_normal(model: ReprojectionModel, x: np.ndarray, weights: np.nda
                         residuals: np.ndarray | None = None) -> BlockNormal:
     """The block normal equations of ``model`` at ``x``, with residual ``weights`` (default 1); ``residuals``
     are the model's at ``x`` when the caller has them already."""
+    return block_normal(model, model.normal_blocks(x, weights, residuals))
+
+
+def block_normal(model: ReprojectionModel, blocks: NormalBlocks) -> BlockNormal:
+    """:class:`BlockNormal` of ``blocks`` laid out as ``model``'s parameter vector."""
     point_index = model.s_points.start + np.arange(3 * model.obs.n_points).reshape(-1, 3)
-    return BlockNormal(model.normal_blocks(x, weights, residuals), model.camera_side(), point_index)
+    return BlockNormal(blocks, model.camera_side(), point_index)

@@ -24,50 +24,16 @@ from selfcal.result import Calibration, CalibrationWarning, Downweighted, FitRep
 from selfcal.session import Session
 from selfcal.solvers.global_start import global_start
 from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.lm import LMResult, levenberg_marquardt
+from selfcal.solvers.lm import LMResult
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.normal_equations import reprojection_normal
 from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
+from selfcal.solvers.robust import fit_reprojection, robust_weight
 from selfcal.solvers.plan import check_flange_moves, points_outside_image
 from selfcal.solvers.residual_structure import residual_structure
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
 from selfcal.solvers.variance_components import GroupSystem, pixel_share
 from selfcal.units import mm_to_length
-
-
-def _robust_weight(loss: Loss, z: np.ndarray) -> np.ndarray:
-    """The weight ``rho'(z^2)`` that a robust loss gives a residual of scaled size ``z``."""
-    s = z * z
-    if loss == Loss.HUBER:
-        return np.where(s <= 1, 1.0, 1 / np.sqrt(np.maximum(s, 1e-300)))
-    if loss == Loss.SOFT_L1:
-        return 1 / np.sqrt(1 + s)
-    if loss == Loss.CAUCHY:
-        return 1 / (1 + s)
-    return np.ones_like(z)
-
-
-def _robust_rho(loss: Loss, s: np.ndarray) -> np.ndarray:
-    """scipy's ``rho(s)`` of a squared scaled residual ``s``."""
-    if loss == Loss.HUBER:
-        return np.where(s <= 1, s, 2 * np.sqrt(np.maximum(s, 0.0)) - 1)
-    if loss == Loss.SOFT_L1:
-        return 2 * (np.sqrt(1 + s) - 1)
-    if loss == Loss.CAUCHY:
-        return np.log1p(s)
-    return s
-
-
-def _fit(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float, ftol: float = 1e-12):
-    """Levenberg-Marquardt on the block normal equations; a robust loss of scale ``scale`` (whitened units)
-    by iteratively reweighted least squares (see :mod:`selfcal.solvers.lm`)."""
-    if loss == Loss.LINEAR:
-        return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0,
-                                   ftol=ftol)
-    return levenberg_marquardt(
-        model.residuals, lambda x, r: reprojection_normal(model, x, _robust_weight(loss, r / scale), r), x0,
-        cost=lambda r: 0.5 * scale ** 2 * float(np.sum(_robust_rho(loss, (r / scale) ** 2))), ftol=ftol)
 
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
@@ -110,7 +76,7 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
     model = ReprojectionModel(spec, observations, T_flange_camera0[:3, :3])
     _check_redundancy(model)
     x0 = model.pack(K0, distortion0, T_flange_camera0, points0[used])
-    return model, _fit(model, x0, loss, loss_scale_px / spec.pixel_noise_px, ftol), used
+    return model, fit_reprojection(model, x0, loss, loss_scale_px / spec.pixel_noise_px, ftol), used
 
 
 def _check_redundancy(model: ReprojectionModel) -> None:
@@ -169,7 +135,7 @@ def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, star
         model = ReprojectionModel(spec, old.obs, old.R_flange_camera0)
         _check_redundancy(model)
         x0 = model.pack(old.K(x), old.distortion(x), old.T_flange_camera(x), old.points(x), old.pose_corrections(x))
-        return Refinement(model, _fit(model, x0, options.loss, scale, ftol), start.used, start.warnings,
+        return Refinement(model, fit_reprojection(model, x0, options.loss, scale, ftol), start.used, start.warnings,
                           start.start)
     K0, distortion0, T_flange_camera0, warnings, how = _initial_calibration(session, plan, options.prior)
     if not options.skew:
@@ -196,7 +162,7 @@ def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, sta
     if loss == Loss.LINEAR:
         return ()
     size = np.linalg.norm(residual_px, axis=1) / loss_scale_px
-    weight = _robust_weight(loss, size)
+    weight = robust_weight(loss, size)
     return tuple(Downweighted(session.names[station[e]], session.point_names[point[e]],
                               float(size[e] * loss_scale_px), float(weight[e]))
                  for e in np.argsort(-size) if size[e] > 1)
@@ -229,7 +195,7 @@ def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, r
     if noise:
         weights = None
         if options.loss != Loss.LINEAR:
-            weights = _robust_weight(options.loss, fit.fun / (options.loss_scale_px / model.spec.pixel_noise_px))
+            weights = robust_weight(options.loss, fit.fun / (options.loss_scale_px / model.spec.pixel_noise_px))
         normal, components, variance_factor = pixel_share(GroupSystem.at(model, x, weights))
     residual_px = model.pixel_residuals(x)
     point_index = np.flatnonzero(used)[model.obs.point]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from selfcal.solvers.model import JacobianBlocks, NormalBlocks, ReprojectionModel
-from selfcal.solvers.normal_equations import BlockNormal
+from selfcal.solvers.normal_equations import BlockNormal, block_normal
 
 #: The observation groups, in the order of a factors tuple.
 GROUPS = ("pixel", "rotation", "position")
@@ -61,8 +61,9 @@ class GroupSystem:
         w = np.ones(len(r)) if weights is None else np.asarray(weights, dtype=float)
         pixel_only = np.concatenate([w[:n_pixel], np.zeros(6 * S)])
         sigma_t, sigma_r = model.spec.robot_noise
+        jacobian = model.jacobian_blocks(x)
         whitening = np.array([1 / sigma_r] * 3 + [1 / sigma_t] * 3)
-        return cls(model, model.normal_blocks(x, pixel_only, r), model.jacobian_blocks(x),
+        return cls(model, model.normal_blocks(x, pixel_only, r, jacobian), jacobian,
                    r[:n_pixel].reshape(-1, 2), model.pose_corrections(x),
                    whitening * np.sqrt(w[n_pixel:].reshape(S, 6)), w[:n_pixel].reshape(-1, 2))
 
@@ -76,9 +77,8 @@ class GroupSystem:
         U[poses, poses] += prior_weight.ravel()
         g_camera = blocks.g_camera / pixel
         g_camera[poses] += (prior_weight * self.corrections).ravel()
-        point_index = model.s_points.start + np.arange(3 * model.obs.n_points).reshape(-1, 3)
-        return BlockNormal(NormalBlocks(U, blocks.W / pixel, blocks.V / pixel, g_camera, blocks.g_point / pixel,
-                                        blocks.n_calibration), model.camera_side(), point_index)
+        return block_normal(model, NormalBlocks(U, blocks.W / pixel, blocks.V / pixel, g_camera,
+                                                blocks.g_point / pixel, blocks.n_calibration))
 
     def components(self, factors: tuple[float, float, float], normal: BlockNormal,
                    step: np.ndarray | None = None) -> dict[str, tuple[float, float]]:
