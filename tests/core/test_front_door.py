@@ -17,3 +17,10 @@ def test_the_front_door_exports_what_a_user_needs():
                  "InputError", "DegenerateError", "SelfcalError", "result_to_dict"):
         assert hasattr(selfcal, name), name
     assert set(selfcal.__all__) <= set(dir(selfcal))
+
+
+def test_the_examples_of_the_planner_run():
+    import selfcal.planning
+
+    failures, tried = doctest.testmod(selfcal.planning, optionflags=doctest.ELLIPSIS)
+    assert tried >= 5 and failures == 0

@@ -21,7 +21,7 @@ from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.units import LENGTH_UNITS_IN_MM
 
 
-def _numbers(text: str, count: int | None, what: str) -> list[float]:
+def parse_numbers(text: str, count: int | None, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
     except ValueError:
@@ -33,36 +33,42 @@ def _numbers(text: str, count: int | None, what: str) -> list[float]:
     return values
 
 
-def parse_prior_intrinsics(text: str) -> np.ndarray:
+def parse_prior_intrinsics(text: str, option: str = "--prior-intrinsics") -> np.ndarray:
     """``fu,fv,u0,v0`` in pixels to a camera matrix (skew 0)."""
-    fu, fv, u0, v0 = _numbers(text, 4, "--prior-intrinsics")
+    fu, fv, u0, v0 = parse_numbers(text, 4, option)
     if fu <= 0 or fv <= 0:
-        raise InputError(f"--prior-intrinsics: focal lengths must be positive, got fu={fu}, fv={fv}")
+        raise InputError(f"{option}: focal lengths must be positive, got fu={fu}, fv={fv}")
     return np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
 
 
-def parse_prior_mount(text: str, length_unit: str, angle_unit: str = "deg") -> np.ndarray:
-    """A ``T_flange_camera`` from ``CONVENTION:values`` or a result file, in ``length_unit``."""
+def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str = "deg", *,
+                      result_file: bool = True) -> np.ndarray:
+    """A transform from ``CONVENTION:values`` (lengths in ``length_unit``), or, with ``result_file``, from a
+    selfcal-result/1 file's ``T_flange_camera`` converted to ``length_unit``."""
     path = Path(text)
-    if path.is_file():
+    if result_file and path.is_file():
         data = read_structured_file(path)
         if not isinstance(data, dict) or data.get("format") != "selfcal-result/1":
-            raise InputError(f"--prior-mount: {path} is not a selfcal-result/1 file")
+            raise InputError(f"{option}: {path} is not a selfcal-result/1 file")
         T = np.asarray(data["T_flange_camera"], dtype=float)
         unit = data.get("units", {}).get("length")
         if unit not in LENGTH_UNITS_IN_MM:
-            raise InputError(f"--prior-mount: {path} names no length unit")
+            raise InputError(f"{option}: {path} names no length unit")
         T[:3, 3] *= LENGTH_UNITS_IN_MM[unit] / LENGTH_UNITS_IN_MM[length_unit]
         return T
     convention, sep, values = text.partition(":")
     if not sep:
-        raise InputError(f"--prior-mount: {text!r} is neither a result file nor CONVENTION:v1,v2,... "
-                         "(for example xyz_rotvec:57.7,-33.9,-42.3,0.1,0.5,90.6)")
+        raise InputError(f"{option}: {text!r} is neither {'a result file nor ' if result_file else ''}"
+                         "CONVENTION:v1,v2,... (for example xyz_rotvec:57.7,-33.9,-42.3,0.1,0.5,90.6)")
     try:
-        return pose_to_transform(_numbers(values, None, "--prior-mount"), convention,
-                                 degrees=angle_unit == "deg")
+        return pose_to_transform(parse_numbers(values, None, option), convention, degrees=angle_unit == "deg")
     except InputError as error:
-        raise InputError(f"--prior-mount: {error}") from None
+        raise InputError(f"{option}: {error}") from None
+
+
+def parse_prior_mount(text: str, length_unit: str, angle_unit: str = "deg") -> np.ndarray:
+    """A ``T_flange_camera`` from ``CONVENTION:values`` or a result file, in ``length_unit``."""
+    return parse_pose_option(text, "--prior-mount", length_unit, angle_unit)
 
 
 def parse_prior(length_unit: str, intrinsics: str | None, mount: str | None,

@@ -9,7 +9,9 @@ import click
 import numpy as np
 
 from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
-from selfcal.sim.scenes import FEATURES, SCENES, scene_world
+from selfcal.errors import InputError
+from selfcal.planning.plan_file import load_plan
+from selfcal.sim.scenes import FEATURES, SCENES, plan_world, scene_world
 from selfcal.sim.truth_file import write_simulation
 
 
@@ -17,6 +19,9 @@ from selfcal.sim.truth_file import write_simulation
 @click.option("--scene", type=click.Choice(SCENES), default="paper", show_default=True,
               help="paper: Sun et al. 2017, Section IV and Table II; rich: 8 points, 6 translations and 4 "
                    "general motions that keep the points in view.")
+@click.option("--plan", "plan_path", type=click.Path(dir_okay=False), default=None,
+              help="Simulate a plan file of 'selfcal plan' instead of a scene: its guesses as the truth, its poses "
+                   "as the stations (the plan block is kept in the session).")
 @click.option("--image-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="PX",
               help="Standard deviation of Gaussian noise on each image coordinate.")
 @click.option("--motion-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="MM",
@@ -43,7 +48,7 @@ from selfcal.sim.truth_file import write_simulation
               help="With --render: Gaussian blur of the images.")
 @click.option("--gray-noise", type=NON_NEGATIVE, default=1.0, show_default=True, metavar="LEVELS",
               help="With --render: Gaussian noise of the images in gray levels.")
-def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
+def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
              angle_unit, render_dir, feature, blur, gray_noise):
     """Write a simulated session (absolute flange poses) and its truth file; optionally render its images.
 
@@ -51,8 +56,21 @@ def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, u
     Examples:
       selfcal simulate --scene paper --image-noise 0.5 --seed 1 --out paper.yaml
       selfcal simulate --scene rich --render images/ --feature rings --out rich.yaml
+      selfcal simulate --plan plan.yaml --image-noise 0.5 --out planned.yaml
     """
-    world = scene_world(scene, depth_offset_mm=depth_offset)
+    plan = None
+    if plan_path is not None:
+        ctx = click.get_current_context()
+        given = [f"--{n.replace('_', '-')}" for n in ("scene", "depth_offset")
+                 if ctx.get_parameter_source(n) not in (None, click.core.ParameterSource.DEFAULT)]
+        if given:
+            raise InputError(f"{', '.join(given)}: a plan brings its own scene; drop {' and '.join(given)} or --plan")
+        planned = load_plan(plan_path)
+        world, plan = plan_world(planned), planned.plan
+        units = units if ctx.get_parameter_source("units") not in (None, click.core.ParameterSource.DEFAULT) \
+            else planned.session.length_unit
+    else:
+        world = scene_world(scene, depth_offset_mm=depth_offset)
     truth = truth or out.with_suffix(".truth.json")
     rng = np.random.default_rng(seed)
     images = None
@@ -63,6 +81,6 @@ def simulate(scene, image_noise, motion_noise, depth_offset, seed, out, truth, u
         images = [Path(os.path.relpath(p.resolve(), out.parent.resolve())).as_posix() for p in paths]
     write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
                      length_unit=units, pose_convention=pose_convention, angle_unit=angle_unit, seed=seed,
-                     images=images)
+                     images=images, plan=plan)
     click.echo(f"wrote {out} ({len(world.names)} stations, {len(world.points_base)} points) and {truth}"
                + (f"; images in {render_dir}" if render_dir else ""))

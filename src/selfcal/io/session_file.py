@@ -13,6 +13,7 @@
         flange_pose: [x, y, z, qw, qx, qy, qz]   # T_base_flange as read from the controller
         points: [[u, v], [u, v]]                 # same point order at every station; null where not seen
         image: images/s0.png                     # optional, relative to the session file
+    plan: {...}                              # optional: how 'selfcal plan' made the poses (selfcal.planning.plan_file)
 
 Every problem is raised as :class:`~selfcal.errors.InputError` with a message that names the file, the
 station and the field.
@@ -32,7 +33,7 @@ from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
 FORMAT = "selfcal-session/1"
 _TOP_KEYS = {"format", "units", "pose_convention", "image_size", "reference", "point_names", "stations",
-             "comment"}
+             "comment", "plan"}
 _STATION_KEYS = {"name", "flange_pose", "points", "image"}
 
 
@@ -176,8 +177,9 @@ def _parse_points(value: object, fail) -> np.ndarray:
 
 
 def session_to_dict(session: Session, *, pose_convention: str = "xyz_quat_wxyz",
-                    angle_unit: str = "deg") -> dict:
-    """Build the file content of a session, writing every pose in ``pose_convention``."""
+                    angle_unit: str = "deg", plan: dict | None = None) -> dict:
+    """Build the file content of a session, writing every pose in ``pose_convention`` (with the ``plan`` block
+    of :mod:`selfcal.planning.plan_file` when given)."""
     convention = parse_pose_convention(pose_convention)
     if angle_unit not in ANGLE_UNITS:
         raise InputError(f"angle unit {angle_unit!r}: use one of {', '.join(ANGLE_UNITS)}")
@@ -202,11 +204,13 @@ def session_to_dict(session: Session, *, pose_convention: str = "xyz_quat_wxyz",
         "point_names": list(session.point_names),
         "stations": stations,
     }
+    if plan is not None:
+        data["plan"] = plan
     return data
 
 
 def write_session(session: Session, path: str | Path, *, pose_convention: str = "xyz_quat_wxyz",
-                  angle_unit: str = "deg") -> None:
-    """Write a session file, JSON if ``path`` ends in ``.json``, else YAML."""
+                  angle_unit: str = "deg", plan: dict | None = None) -> None:
+    """Write a session file, JSON if ``path`` ends in ``.json``, else YAML (see :func:`session_to_dict`)."""
     write_structured_file(session_to_dict(session, pose_convention=pose_convention,
-                                          angle_unit=angle_unit), path)
+                                          angle_unit=angle_unit, plan=plan), path)

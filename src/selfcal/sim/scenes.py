@@ -8,7 +8,9 @@ from scipy.spatial.transform import Rotation
 from selfcal.geometry import make_transform
 from selfcal.sim.paper import K_PAPER, REFERENCE_T_BASE_FLANGE, paper_world
 from selfcal.errors import InputError
+from selfcal.planning.plan_file import PlanFile
 from selfcal.sim.world import World, general_motion, points_in_view
+from selfcal.units import length_to_mm
 
 SCENES = ("paper", "rich")
 #: The stickers the renderer can draw at each point (:mod:`selfcal.sim.render`).
@@ -61,3 +63,16 @@ def scene_world(name: str, *, depth_offset_mm: float = 0.0) -> World:
     if name == "rich":
         return rich_world()
     raise InputError(f"unknown scene {name!r}; the scenes are {', '.join(SCENES)}")
+
+
+def plan_world(planned: PlanFile) -> World:
+    """The world a plan file was made for: its guesses taken as the truth, its flange poses as the stations."""
+    guesses = planned.guesses()
+    session = planned.session
+    poses = session.T_base_flange.copy()
+    poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], session.length_unit)
+    kinds = (planned.plan or {}).get("kinds") or {}
+    return World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+                 T_base_flange=poses, names=tuple(session.names),
+                 kinds=tuple(str(kinds.get(name, "general")) for name in session.names), image_size=session.image_size,
+                 distortion=guesses.distortion.as_dict(), notes={"scene": "plan", "plan": session.label()})

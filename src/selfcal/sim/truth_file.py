@@ -50,7 +50,8 @@ def load_truth(path) -> dict:
 
 def write_simulation(world: World, out: Path, truth: Path, *, rng: np.random.Generator, image_noise_px: float = 0.0,
                      motion_noise_mm: float = 0.0, length_unit: str = "mm", pose_convention: str = "xyz_quat_wxyz",
-                     angle_unit: str = "deg", seed: int | None = None, images: list[str] | None = None) -> Session:
+                     angle_unit: str = "deg", seed: int | None = None, images: list[str] | None = None,
+                     plan: dict | None = None) -> Session:
     """Observe ``world`` once (:meth:`World.to_session`) and write the session file and its truth file.
 
     Parameters
@@ -67,11 +68,13 @@ def write_simulation(world: World, out: Path, truth: Path, *, rng: np.random.Gen
         Recorded in the truth file.
     images : list of str, optional
         An image file per station, relative to ``out``.
+    plan : dict, optional
+        The ``plan`` block of the plan file the world came from, kept in the session.
     """
     points, poses = (a[0] for a in noisy_observations(world, 1, rng, image_noise_px=image_noise_px,
                                                          motion_noise_mm=motion_noise_mm))
     session = world.session_of(points, poses, length_unit=length_unit, images=images)
-    write_session(session, out, pose_convention=pose_convention, angle_unit=angle_unit)
+    write_session(session, out, pose_convention=pose_convention, angle_unit=angle_unit, plan=plan)
     write_structured_file(truth_to_dict(world, length_unit=length_unit, extra={
         "session": Path(out).name, "image_noise_px": image_noise_px, "motion_noise_mm": motion_noise_mm,
         "seed": seed}), truth)

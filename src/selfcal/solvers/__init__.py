@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 from threadpoolctl import threadpool_limits
+
+from selfcal.errors import InputError
 
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
@@ -52,6 +55,10 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
         If the motions or points cannot determine the calibration.
     """
     method = Method.parse(method)
+    if not np.isfinite(session.points_px).any():
+        raise InputError(f"{session.label()}: no station has an image point (every point is null); a plan of "
+                         "'selfcal plan' gets its points from the recorded images (selfcal extract), or try it out "
+                         "with selfcal simulate --plan")
     if options is None:
         options = options_for(method, **values)
     elif values:

@@ -1,0 +1,117 @@
+"""Plan files: a ``selfcal-session/1`` file whose stations carry the planned flange poses (points still null),
+with a ``plan`` block that records how it was made and what it predicts.
+
+::
+
+    plan:
+      protocol: free                  # free (for method refined) | sun2017
+      pixel_noise_px: 0.5
+      robot_noise: null               # or {position: 0.05, rotation_deg: 0.01} (session length unit)
+      model: {skew: false, distortion: none}
+      bounds: {max_translation: 40, max_rotation_deg: 30, margin_px: 20, workspace: null}
+      guesses:                        # the session's length unit
+        intrinsics: {fu: 800, fv: 600, u0: 400, v0: 280}
+        distortion: {}
+        T_flange_camera: [[...], ...]
+        points_camera: [[200, 200, 500], ...]   # at the reference station
+      kinds: {ref: reference, t1: translation, r1: general, ...}
+      predicted_std: {fu: ..., rotation_deg: ..., translation: ...}      # Cramér-Rao, at pixel_noise_px
+      predicted_std_sun2017: {...}    # sun2017 protocol: the paper's method, linearised
+
+The ``points_camera`` are relative to the reference station's flange pose, so the reference pose is the
+reference station's ``flange_pose``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from selfcal.camera import Distortion
+from selfcal.errors import InputError
+from selfcal.io.result_file import matrix_to_list
+from selfcal.io.session_file import session_from_dict, session_to_dict
+from selfcal.io.structured import read_structured_file, write_structured_file
+from selfcal.planning.guesses import Guesses
+from selfcal.session import Session
+from selfcal.units import length_to_mm, mm_to_length
+
+
+@dataclass(frozen=True)
+class PlanFile:
+    """A plan as read back: the session (poses, points maybe null) and its ``plan`` block (None in a plain
+    session)."""
+
+    session: Session
+    plan: dict | None
+
+    def guesses(self) -> Guesses:
+        """The guesses the plan was made with, in millimetres."""
+        if self.plan is None or "guesses" not in self.plan:
+            raise InputError(f"{self.session.label()}: not a plan (no 'plan.guesses' block); give the guesses as "
+                             "options (--intrinsics-guess, --mount-guess, --points-camera)")
+        return guesses_from_dict(self.plan["guesses"], self.session, where=f"{self.session.label()}: plan.guesses")
+
+
+def _float_array(value, shape, where: str) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: expected numbers, got {value!r}") from None
+    if (shape[0] is not None and array.shape != shape) or (shape[0] is None and (array.ndim != 2 or array.shape[1] != 3)):
+        raise InputError(f"{where}: expected an array of shape {shape}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{where}: NaN or infinity")
+    return array
+
+
+def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
+    """The ``plan.guesses`` block of a plan file as :class:`Guesses` in millimetres."""
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: a mapping with intrinsics, T_flange_camera and points_camera")
+    try:
+        intrinsics = data["intrinsics"]
+        K = np.array([[intrinsics["fu"], 0.0, intrinsics["u0"]], [0.0, intrinsics["fv"], intrinsics["v0"]],
+                      [0.0, 0.0, 1.0]], dtype=float)
+        T = _float_array(data["T_flange_camera"], (4, 4), f"{where}.T_flange_camera")
+        points = _float_array(data["points_camera"], (None, 3), f"{where}.points_camera")
+        distortion = Distortion.from_dict(data.get("distortion") or {})
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(f"{where}: missing or malformed field ({error})") from None
+    scale = length_to_mm(1.0, session.length_unit)
+    T[:3, 3] *= scale
+    reference = session.stations[session.reference_index].T_base_flange.copy()
+    reference[:3, 3] *= scale
+    return Guesses(K=K, image_size=session.image_size, T_flange_camera=T, points_camera=points * scale,
+                   T_base_flange_reference=reference, distortion=distortion)
+
+
+def guesses_to_dict(guesses: Guesses, length_unit: str) -> dict:
+    """The ``plan.guesses`` block, lengths in ``length_unit``."""
+    scale = mm_to_length(1.0, length_unit)
+    T = guesses.T_flange_camera.copy()
+    T[:3, 3] *= scale
+    K = guesses.K
+    return {"intrinsics": {"fu": float(K[0, 0]), "fv": float(K[1, 1]), "u0": float(K[0, 2]), "v0": float(K[1, 2])},
+            "distortion": guesses.distortion.as_dict(), "T_flange_camera": matrix_to_list(T),
+            "points_camera": matrix_to_list(guesses.points_camera * scale)}
+
+
+def write_plan(session: Session, plan: dict, path: str | Path, *, pose_convention: str, angle_unit: str) -> None:
+    """Write a plan file: the session (poses in ``pose_convention``) and the ``plan`` block."""
+    data = session_to_dict(session, pose_convention=pose_convention, angle_unit=angle_unit, plan=plan)
+    data["comment"] = ("planned by 'selfcal plan': move the robot to each flange_pose, record the image, fill in "
+                       "the points (selfcal extract), then selfcal solve")
+    write_structured_file(data, path)
+
+
+def load_plan(path: str | Path) -> PlanFile:
+    """Read a plan file (or a plain session: then ``plan`` is None)."""
+    data = read_structured_file(path)
+    session = session_from_dict(data, source=str(path))
+    plan = data.get("plan")
+    if plan is not None and not isinstance(plan, dict):
+        raise InputError(f"{path}: field 'plan' must be a mapping")
+    return PlanFile(session, plan)
