@@ -36,6 +36,7 @@ class WarningKind(StrEnum):
     BEHIND_CAMERA = "behind-camera"  # the solution puts points behind the camera
     NOISE_NOT_ESTIMATED = "noise-not-estimated"  # robot_noise="auto" could not separate a noise group
     PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
+    OUTLIER = "outlier"  # an observation that fails the outlier test (left out, or left over)
 
 
 @dataclass(frozen=True)
@@ -158,6 +159,12 @@ class FitReport:
     structure : ResidualStructure or None
         Structure in the image residuals that the model lacks (a radial trend, per-station offsets), for
         the verdict (:mod:`selfcal.solvers.residual_structure`).
+    robust_noise_px : float
+        The image noise the bulk of the residuals shows (their median length over that of a 2-D Gaussian's).
+    suspects : tuple of Outlier
+        With the linear loss: the observations of this fit that fail the outlier test, worst first.
+    outliers : tuple of Outlier
+        The observations left out before this fit (:mod:`selfcal.solvers.outliers`).
     """
 
     converged: bool
@@ -177,6 +184,9 @@ class FitReport:
     noise_estimates: dict[str, float] | None = None
     structure: ResidualStructure | None = None
     start: dict | None = None
+    robust_noise_px: float = float("nan")
+    suspects: tuple = ()
+    outliers: tuple = ()
 
     def automatic_settings(self) -> tuple[str, ...]:
         """One line for each setting chosen from the data, saying what was chosen and why."""
@@ -218,7 +228,33 @@ class FitReport:
                     for group, (squares, redundancy) in self.variance_components.items()},
                 "noise_estimates": self.noise_estimates,
                 "structure": None if self.structure is None else self.structure.as_dict(),
-                "start": self.start, "automatic_settings": list(self.automatic_settings())}
+                "start": self.start, "automatic_settings": list(self.automatic_settings()),
+                "robust_noise_px": self.robust_noise_px, "outliers": [o.as_dict() for o in self.outliers],
+                "suspects": [o.as_dict() for o in self.suspects]}
+
+
+@dataclass(frozen=True)
+class Outlier:
+    """An observation that fails the outlier test of :mod:`selfcal.solvers.outliers`.
+
+    Attributes
+    ----------
+    station, point : str
+    error_px : float
+        Its estimated error when it was tested (its residual scaled back by its redundancy).
+    statistic, critical : float
+        Its test statistic and the critical value it exceeds.
+    """
+
+    station: str
+    point: str
+    error_px: float
+    statistic: float
+    critical: float
+
+    def as_dict(self) -> dict:
+        return {"station": self.station, "point": self.point, "error_px": self.error_px,
+                "statistic": self.statistic, "critical": self.critical}
 
 
 @dataclass(frozen=True)

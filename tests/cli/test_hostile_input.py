@@ -151,3 +151,17 @@ def test_metres_declared_as_millimetres_are_named(tmp_path, method):
     wrong = _with_lengths(path, tmp_path / "wrong.yaml", "mm", 1e-3)
     code, _, err = run("solve", wrong, "--method", method)
     assert code == 2 and "if the poses are in metres, the session must say units.length: m" in err
+
+
+def test_scene_points_kilometres_away_fail_the_verdict_with_a_unit_hint():
+    import dataclasses
+
+    from selfcal.sim.paper import paper_world
+    from selfcal.solvers import calibrate
+    from selfcal.solvers.verdict import judge
+
+    calibration = calibrate(paper_world().to_session(), "linear")
+    assert judge(calibration, pixel_noise_px=0.5)[0] == "good"
+    far = dataclasses.replace(calibration, points_base=calibration.points_base * 1e4)
+    verdict, reasons = judge(far, pixel_noise_px=0.5)
+    assert verdict == "failed" and any("km from the robot's base" in r and "units.length" in r for r in reasons)

@@ -88,9 +88,9 @@ def test_robust_loss_resists_an_outlier_and_lists_it():
     clean = solve("refined", session, **exact_poses)
     assert robust.downweighted[0].station == stations[7].name and robust.downweighted[0].point == "3"
     assert robust.downweighted[0].weight < 0.1
-    assert plain.downweighted == ()
-    err = lambda c: abs(c.intrinsics.fu - world.K[0, 0])  # noqa: E731
-    assert err(robust) < 0.5 * err(plain)
+    assert plain.downweighted == ()  # the linear loss screens instead: the observation is left out
+    assert [(o.station, o.point) for o in plain.fit.outliers] == [(stations[7].name, "3")]
+    assert abs(plain.intrinsics.fu - clean.intrinsics.fu) < 0.5 * clean.uncertainty.std["fu"]
     assert abs(robust.intrinsics.fu - clean.intrinsics.fu) < 3 * clean.uncertainty.std["fu"]
 
 

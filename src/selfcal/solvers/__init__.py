@@ -19,12 +19,12 @@ from selfcal.session import Session
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
 from selfcal.solvers.plan import plan_warnings
-from selfcal.solvers.noise_estimation import solve_refined_auto
+from selfcal.solvers.outliers import solve_refined_screened
 from selfcal.solvers.sun2017 import solve_sun2017
 from selfcal.solvers.verdict import evaluate_residuals, judge
 
 #: Every method by name, each ``(session, plan, options) -> Calibration``.
-METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined_auto}
+METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined_screened}
 DEFAULT_METHOD = Method.REFINED
 
 

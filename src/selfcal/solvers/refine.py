@@ -26,6 +26,7 @@ from selfcal.solvers.global_start import global_start
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import LMResult
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.outliers import suspects
 from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
 from selfcal.solvers.robust import fit_reprojection, robust_weight
 from selfcal.solvers.plan import check_flange_moves, points_outside_image
@@ -34,6 +35,10 @@ from selfcal.solvers.triangulation import triangulate_points
 from selfcal.solvers.uncertainty import calibration_covariance
 from selfcal.solvers.variance_components import GroupSystem, pixel_share
 from selfcal.units import mm_to_length
+
+
+#: Median length of a 2-D standard Gaussian vector, sqrt(2 ln 2).
+MEDIAN_2D_GAUSSIAN = float(np.sqrt(2 * np.log(2)))
 
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
@@ -206,7 +211,10 @@ def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, r
                        distortion=str(options.distortion),
                        robot_noise=None if options.robot_noise is None else tuple(options.robot_noise),
                        variance_components=components, start=refinement.start,
-                       structure=residual_structure(residual_px, model.obs.uv, model.K(x)[:2, 2], model.obs.station))
+                       structure=residual_structure(residual_px, model.obs.uv, model.K(x)[:2, 2], model.obs.station),
+                       robust_noise_px=float(np.median(np.linalg.norm(residual_px, axis=1)) / MEDIAN_2D_GAUSSIAN),
+                       suspects=suspects(model, x, fit.normal, session, point_index)
+                       if options.loss == Loss.LINEAR else ())
     return Calibration(
         method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),

@@ -28,6 +28,7 @@ class Thresholds:
     translation_mm_failed: float = 50.0
     condition_poor: float = 1e12
     hand_eye_mm_implausible: float = 2000.0
+    points_mm_implausible: float = 1e6
     structure_f_poor: float = 10.0
     station_f_poor: float = 4.0
     robot_factor_poor: float = 4.0
@@ -68,6 +69,12 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
                 if calibration.length_unit == "m" else "check the unit of the poses' lengths (units.length)")
         failed.append(f"the camera comes out {offset_mm / 1000:.3g} m from the flange, implausible for a camera "
                       f"on a robot's flange: {hint}")
+    points = calibration.points_base
+    if points is not None and np.isfinite(points).any():
+        distance_mm = length_to_mm(float(np.nanmedian(np.linalg.norm(points, axis=1))), calibration.length_unit)
+        if distance_mm > thresholds.points_mm_implausible:
+            failed.append(f"the scene points come out {distance_mm / 1e6:.3g} km from the robot's base, implausible "
+                          "for a robot cell: check the unit of the poses' lengths (units.length) and the point order")
     fit = calibration.fit
     if fit is not None and not fit.converged:
         failed.append("the refinement did not converge")
