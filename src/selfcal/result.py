@@ -164,7 +164,7 @@ class FitReport:
     suspects : tuple of Outlier
         With the linear loss: the observations of this fit that fail the outlier test, worst first.
     outliers : tuple of Outlier
-        The observations left out before this fit (:mod:`selfcal.solvers.outliers`).
+        The observations left out before this fit (:mod:`selfcal.solvers.screening`).
     """
 
     converged: bool
@@ -235,7 +235,7 @@ class FitReport:
 
 @dataclass(frozen=True)
 class Outlier:
-    """An observation that fails the outlier test of :mod:`selfcal.solvers.outliers`.
+    """An observation that fails the outlier test of :mod:`selfcal.solvers.outlier_test`.
 
     Attributes
     ----------

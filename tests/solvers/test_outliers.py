@@ -15,7 +15,7 @@ from selfcal.result import WarningKind
 from selfcal.session import Session
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.outliers import critical_value
+from selfcal.solvers.outlier_test import critical_value
 
 
 def draw(seed: int):

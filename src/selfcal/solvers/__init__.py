@@ -19,7 +19,7 @@ from selfcal.session import Session
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
 from selfcal.solvers.plan import plan_warnings
-from selfcal.solvers.outliers import solve_refined_screened
+from selfcal.solvers.screening import solve_refined_screened
 from selfcal.solvers.sun2017 import solve_sun2017
 from selfcal.solvers.verdict import evaluate_residuals, judge
 

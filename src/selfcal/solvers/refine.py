@@ -26,7 +26,7 @@ from selfcal.solvers.global_start import global_start
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.lm import LMResult
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.outliers import suspects
+from selfcal.solvers.outlier_test import suspects
 from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
 from selfcal.solvers.robust import fit_reprojection, robust_weight
 from selfcal.solvers.plan import check_flange_moves, points_outside_image
