@@ -92,3 +92,32 @@ def test_a_50_px_outlier_is_found_in_95_percent_with_at_most_2_percent_false_ala
         bad, culprit = with_outlier(clean, rng, 50.0)
         found += culprit in {(o.station, o.point) for o in calibrate(bad).fit.outliers}
     assert found >= 95 and false_alarms <= 2, (found, false_alarms)
+
+
+def test_a_session_that_cannot_lose_its_suspect_keeps_it_and_says_so():
+    """Two points per station, 1 px noise: trial 116 of the planner's Monte Carlo has a false alarm at a pure
+    translation; leaving it out leaves that station one point and the fit falls apart, so the round is undone."""
+    from selfcal.motions import MotionPlan
+    from selfcal.planning import Bounds, Guesses, Target, make_plan
+    from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
+    from selfcal.sim.world import World, noisy_observations
+    from selfcal.solvers.model import ModelSpec
+    from selfcal.solvers.noise_estimation import solve_refined_auto
+    from selfcal.solvers.options import RefineOptions
+    from selfcal.solvers.screening import solve_refined_screened
+
+    guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
+                      points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
+    plan = make_plan(guesses, Bounds(max_translation_mm=40, max_rotation_deg=30), ModelSpec(pixel_noise_px=1.0),
+                     Target.parse("rot=0.05deg,t=1mm,fu=0.2%,fv=0.2%,u0=2px,v0=2px", 800.0), stations=12)
+    poses = plan.design.T_base_flange
+    world = World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+                  T_base_flange=poses, names=tuple(f"s{i}" for i in range(len(poses))), kinds=plan.design.kinds)
+    points, recorded = noisy_observations(world, 200, np.random.default_rng(21), image_noise_px=1.0)
+    session = world.session_of(points[116], recorded[116])
+    options = RefineOptions(distortion="none", robot_noise=None)
+    plain = solve_refined_auto(session, MotionPlan.of(session), options)
+    assert plain.fit.suspects  # the false alarm
+    screened = solve_refined_screened(session, MotionPlan.of(session), options)
+    assert screened.fit.outliers == () and screened.K[0, 0] == plain.K[0, 0]
+    assert any("leaving them out leaves too little" in w.message for w in screened.warnings)

@@ -8,7 +8,8 @@ along) and solves again, for at most :data:`MAX_ROUNDS` rounds and up to
 :data:`MAX_REMOVED` observations or :data:`MAX_REMOVED_SHARE` of them, and names each in a warning. A wrong
 observation can also spoil the start, or bend the fit around itself so that no test fails; when the largest
 residual is far beyond the bulk's noise, a Cauchy fit names the culprits instead (:func:`_robust_suspects`).
-With a robust loss given, the down-weighted observations are named and nothing is left out.
+A round whose fit comes out undetermined or with a larger bulk residual is undone (a false alarm whose loss
+leaves a station with too little). With a robust loss given, the down-weighted observations are named and nothing is left out.
 """
 
 from __future__ import annotations
@@ -89,6 +90,18 @@ def _robust_suspects(session: Session, plan: MotionPlan, options: RefineOptions,
                  if d.weight < ROBUST_WEIGHT and d.residual_px >= max(MIN_ERROR_PX, MIN_ERROR_SIGMAS * sigma))
 
 
+#: A round is kept only when the bulk of the residuals grows by at most this factor without its observations.
+NO_WORSE = 1.2
+
+
+def _no_worse(refit: Calibration, before: Calibration) -> bool:
+    """Whether leaving observations out gave a fit at least as sound: determined, and its bulk residual not
+    larger (leaving out wrong observations shrinks it; a fit that lost what it needed grows it)."""
+    uncertainty = refit.uncertainty
+    return (uncertainty is not None and bool(np.isfinite(uncertainty.condition))
+            and refit.fit.robust_noise_px <= NO_WORSE * before.fit.robust_noise_px + 1e-12)
+
+
 def solve_refined_screened(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
     """Method ``refined``: :func:`~selfcal.solvers.noise_estimation.solve_refined_auto`, then, with the linear
     loss, the wrong observations left out (the module docstring)."""
@@ -111,19 +124,22 @@ def solve_refined_screened(session: Session, plan: MotionPlan, options: Options 
             refit = solve_refined_auto(candidate, plan, options)
         except SelfcalError:  # without them the session no longer determines the calibration: keep them
             break
+        if not _no_worse(refit, calibration):  # a false alarm whose loss leaves too little (two points, say)
+            break
         current, calibration = candidate, refit
         removed += batch
-    if not removed:
-        return calibration
     warnings = tuple(CalibrationWarning(WarningKind.OUTLIER, (
         f"station {o.station!r}, point {o.point!r} is {o.error_px:.3g} px from where the rest of the data put it "
         + (f"(test {o.statistic:.3g}, critical {o.critical:.3g})" if np.isfinite(o.statistic) else
            "(a robust fit weighs it down)") + ": a wrong correspondence? it is left out")) for o in removed)
     left = calibration.fit.suspects
     if left:
+        after = f" after {len(removed)} were left out" if removed else " (leaving them out leaves too little)"
         warnings += (CalibrationWarning(WarningKind.OUTLIER, (
-            f"{len(left)} more observation(s) fail the outlier test after {len(removed)} were left out (worst: station "
+            f"{len(left)} {'more ' if removed else ''}observation(s) fail the outlier test{after} (worst: station "
             f"{left[0].station!r}, point {left[0].point!r}, {left[0].error_px:.3g} px); check the correspondences or "
             "use --loss cauchy")),)
+    if not warnings:
+        return calibration
     return dataclasses.replace(calibration, warnings=calibration.warnings + warnings,
                                fit=dataclasses.replace(calibration.fit, outliers=tuple(removed)))
