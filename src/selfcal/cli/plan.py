@@ -63,8 +63,7 @@ def _bounds(max_translation, max_rotation, workspace, margin, units) -> Bounds:
 
 def _format_std(std: dict, unit: str, target: Target | None = None) -> list[str]:
     lines = []
-    aims = {} if target is None else {{"rot": "rotation_deg", "t": "translation"}.get(k, k): v
-                                      for k, v in target.std.items()}
+    aims = {} if target is None else {Target.reported_name(k): v for k, v in target.std.items()}
     for name, shown_unit in SHOWN:
         if name not in std:
             continue

@@ -84,8 +84,7 @@ def in_view(T_base_flange: np.ndarray, scenarios: list[Guesses], margin_px: floa
     ok = np.ones(len(T_base_flange), dtype=bool)
     for guesses in scenarios:
         width, height = guesses.image_size
-        uv = guesses.project(T_base_flange)
-        depth = guesses.depths(T_base_flange)
+        uv, depth = guesses.observe(T_base_flange)
         with np.errstate(invalid="ignore"):
             inside = ((uv[..., 0] >= margin_px - 0.5) & (uv[..., 0] <= width - 0.5 - margin_px)
                       & (uv[..., 1] >= margin_px - 0.5) & (uv[..., 1] <= height - 0.5 - margin_px))

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from selfcal.planning.candidates import Bounds, feasible, rotating_candidates, translation_candidates
-from selfcal.planning.design import ROTATING_DRAWS, TRANSLATION_DRAWS
+from selfcal.planning.candidates import Bounds
+from selfcal.planning.design import CandidatePools
 from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import Target, calibration_covariances, reported_std, station_information
 from selfcal.solvers.model import ModelSpec
@@ -110,20 +110,13 @@ def _check_poses(guesses, T_base_flange, points_px, spec, target, bounds, rng) -
     n_cal = len(spec.calibration_names)
     total = station_information(guesses, T_base_flange, spec, visible).sum(axis=0)
     covariance = calibration_covariances(total, n_cal)
-    scenarios = guesses.scenarios()
-    kinds, candidates = [], []
-    for kind, draw, n in (("translation", translation_candidates, TRANSLATION_DRAWS),
-                          ("general", rotating_candidates, ROTATING_DRAWS)):
-        poses = draw(guesses, bounds, rng, n)
-        poses = poses[feasible(poses, guesses, scenarios, bounds)]
-        candidates.append(poses)
-        kinds += [kind] * len(poses)
-    candidates = np.concatenate(candidates)
+    pools = CandidatePools(guesses, bounds, rng)
+    candidates, kinds = pools.poses["any"], pools.kinds_of("any")
     best = best_kind = best_std = None
     if len(candidates):
         weights = target.weights(spec)
         with_each = calibration_covariances(total + station_information(guesses, candidates, spec), n_cal)
         k = int(np.argmin(np.einsum("cii,i->c", with_each, weights)))
-        best, best_kind, best_std = candidates[k], kinds[k], reported_std(with_each[k], spec)
+        best, best_kind, best_std = candidates[k], str(kinds[k]), reported_std(with_each[k], spec)
     return PlanCheck(reported_std(covariance, spec), visible, weak_directions(covariance, spec, target), best,
                      best_kind, best_std)

@@ -118,8 +118,8 @@ class _Sun2017Score:
         return np.where(np.isfinite(scores), scores, np.inf)
 
 
-class _Pools:
-    """The feasible candidates of each kind."""
+class CandidatePools:
+    """The feasible candidates of each kind (``translation``, ``general``, and both as ``any``)."""
 
     def __init__(self, guesses: Guesses, bounds: Bounds, rng: np.random.Generator, min_turn_deg: float = 0.0):
         self.guesses, self.bounds = guesses, bounds
@@ -201,7 +201,7 @@ def _valid(chosen: list[np.ndarray], kinds: list[str], i: int, candidates: np.nd
     return valid
 
 
-def _exchange(score, pools: _Pools, slots: list[str], chosen: list[np.ndarray], kinds: list[str],
+def _exchange(score, pools: CandidatePools, slots: list[str], chosen: list[np.ndarray], kinds: list[str],
               rng: np.random.Generator, *, sweeps: int, pool_limit: int | None = None) -> None:
     """Improve ``chosen`` (station 0 the reference, fixed) in place: exchange sweeps over the pools, then a
     local search with shrinking steps; a replacement must keep the motions spread (:func:`_spread_ok`)."""
@@ -210,10 +210,10 @@ def _exchange(score, pools: _Pools, slots: list[str], chosen: list[np.ndarray], 
         if not valid.any():
             return False
         candidates, candidate_kinds = candidates[valid], candidate_kinds[valid]
-        scores = score(chosen, i, candidates)
+        current, *scores = score(chosen, i, np.concatenate([chosen[i][None], candidates]))  # one call, one rest
         best = int(np.argmin(scores))
         current_valid = _spread_ok(np.array(chosen)[None], kinds)[0]
-        if current_valid and not scores[best] < score(chosen, i, chosen[i][None])[0] * (1 - 1e-9):
+        if current_valid and not scores[best] < current * (1 - 1e-9):
             return False
         chosen[i], kinds[i] = candidates[best], str(candidate_kinds[best])
         return True
@@ -277,7 +277,7 @@ def plan_design(guesses: Guesses, bounds: Bounds, spec: ModelSpec, target: Targe
                          "--image-size")
     rng = np.random.default_rng(2017) if rng is None else rng
     min_turn = MIN_PROTOCOL_TURN * bounds.max_rotation_deg if protocol == "sun2017" else 0.0
-    pools = _Pools(guesses, bounds, rng, min_turn)
+    pools = CandidatePools(guesses, bounds, rng, min_turn)
     pools.check(slots)
     reference = guesses.T_base_flange_reference
 

@@ -68,15 +68,16 @@ class Guesses:
         T = self.T_base_camera_reference
         return self.points_camera @ T[:3, :3].T + T[:3, 3]
 
+    def observe(self, T_base_flange: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels ``(..., N, 2)`` (NaN behind the camera) and depths ``(..., N)`` of the points seen from flange
+        poses ``(..., 4, 4)``."""
+        T_camera_base = invert_transform(np.asarray(T_base_flange) @ self.T_flange_camera)
+        depths = np.einsum("...j,nj->...n", T_camera_base[..., 2, :3], self.points_base) + T_camera_base[..., 2, 3][..., None]
+        return project(self.K, self.distortion, T_camera_base, self.points_base), depths
+
     def project(self, T_base_flange: np.ndarray) -> np.ndarray:
         """Pixels ``(..., N, 2)`` of the points seen from flange poses ``(..., 4, 4)``; NaN behind the camera."""
-        T_camera_base = invert_transform(np.asarray(T_base_flange) @ self.T_flange_camera)
-        return project(self.K, self.distortion, T_camera_base, self.points_base)
-
-    def depths(self, T_base_flange: np.ndarray) -> np.ndarray:
-        """Depth ``(..., N)`` of every point in the camera at flange poses ``(..., 4, 4)``."""
-        T_camera_base = invert_transform(np.asarray(T_base_flange) @ self.T_flange_camera)
-        return np.einsum("...j,nj->...n", T_camera_base[..., 2, :3], self.points_base) + T_camera_base[..., 2, 3][..., None]
+        return self.observe(T_base_flange)[0]
 
     def perturbed(self, focal_factor: float = 1.0, mount_rotvec_deg=(0.0, 0.0, 0.0),
                   depth_factor: float = 1.0) -> Guesses:

@@ -137,9 +137,14 @@ class Target:
             w[index] = factor / std ** 2
         return w
 
+    @staticmethod
+    def reported_name(key: str) -> str:
+        """The name under which :func:`reported_std` gives a target quantity."""
+        return {"rot": "rotation_deg", "t": "translation"}.get(key, key)
+
     def reached(self, std: dict) -> dict:
         """The reached standard error of each target quantity (the units of :attr:`std`)."""
-        return {key: std[{"rot": "rotation_deg", "t": "translation"}.get(key, key)] for key in self.std}
+        return {key: std[self.reported_name(key)] for key in self.std}
 
 
 def reported_std(covariance: np.ndarray, spec: ModelSpec) -> dict:

@@ -17,7 +17,7 @@ from selfcal.solvers.model import ModelSpec
 from selfcal.units import mm_to_length
 
 #: Station name prefix of each kind.
-PREFIX = {"translation": "t", "general": "r", "rotation": "r"}
+PREFIX = {"translation": "t", "general": "r"}
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,11 @@ MIN_ERROR_SIGMAS = 5.0
 CHI2_2_MEDIAN = 2 * np.log(2)
 
 
+def material_error_px(noise_px: float) -> float:
+    """The smallest estimated error that counts as a wrong observation, for a bulk image noise ``noise_px``."""
+    return max(MIN_ERROR_PX, MIN_ERROR_SIGMAS * noise_px)
+
+
 def critical_value(n_tests: int) -> float:
     """The chi-square(2) quantile that one of ``n_tests`` exceeds with probability :data:`FALSE_ALARM`."""
     return float(-2 * np.log(FALSE_ALARM / max(n_tests, 1)))
@@ -91,7 +96,7 @@ def suspects(model: ReprojectionModel, x: np.ndarray, normal: BlockNormal, sessi
     scale = max(np.median(statistic[tested]) / CHI2_2_MEDIAN, 1e-12)
     critical = critical_value(int(tested.sum()))
     normalised = np.where(tested, statistic / scale, -np.inf)
-    material = max(MIN_ERROR_PX, MIN_ERROR_SIGMAS * np.sqrt(scale) * model.spec.pixel_noise_px)
+    material = material_error_px(float(np.sqrt(scale) * model.spec.pixel_noise_px))
     obs = model.obs
     return tuple(Outlier(session.names[obs.station[m]], session.point_names[point_index[m]],
                          float(error_px[m]), float(normalised[m]), critical)

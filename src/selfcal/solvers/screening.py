@@ -24,7 +24,7 @@ from selfcal.result import Calibration, CalibrationWarning, Outlier, WarningKind
 from selfcal.session import Session, Station
 from selfcal.solvers.noise_estimation import solve_refined_auto
 from selfcal.solvers.options import Loss, Options, RefineOptions
-from selfcal.solvers.outlier_test import MIN_ERROR_PX, MIN_ERROR_SIGMAS
+from selfcal.solvers.outlier_test import MIN_ERROR_PX, material_error_px
 
 #: Rounds of leaving out and solving again at most; observations left out at most (the larger of the count
 #: and the share of all observations).
@@ -87,7 +87,7 @@ def _robust_suspects(session: Session, plan: MotionPlan, options: RefineOptions,
     except SelfcalError:
         return ()
     return tuple(Outlier(d.station, d.point, d.residual_px, float("nan"), float("nan")) for d in robust.downweighted
-                 if d.weight < ROBUST_WEIGHT and d.residual_px >= max(MIN_ERROR_PX, MIN_ERROR_SIGMAS * sigma))
+                 if d.weight < ROBUST_WEIGHT and d.residual_px >= material_error_px(sigma))
 
 
 #: A round is kept only when the bulk of the residuals grows by at most this factor without its observations.
