@@ -32,10 +32,11 @@ A session file on disk goes through :func:`load_session`; :func:`result_to_dict`
 ``selfcal solve --json`` prints.
 """
 
+from selfcal._version import __version__
 from selfcal.camera import Distortion, DistortionModel, Intrinsics
 from selfcal.errors import DegenerateError, InputError, SelfcalError
 from selfcal.geometry import pose_to_transform, transform_to_pose
-from selfcal.io.result_file import result_to_dict
+from selfcal.io.result_file import load_result, result_to_dict, save_result
 from selfcal.io.session_file import load_session, write_session
 from selfcal.motions import MotionKind, MotionPlan, Tolerances
 from selfcal.result import Calibration, CalibrationWarning, Verdict, WarningKind
@@ -43,11 +44,11 @@ from selfcal.session import Session, Station
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Loss, Method, Options, Prior, RefineOptions
 
-__version__ = "0.1.0"
 
 __all__ = [
-    "Calibration", "CalibrationWarning", "DegenerateError", "Distortion", "DistortionModel", "InputError",
+    "__version__", "Calibration", "CalibrationWarning", "DegenerateError", "Distortion", "DistortionModel", "InputError",
     "Intrinsics", "Loss", "Method", "MotionKind", "MotionPlan", "Options", "Prior", "RefineOptions",
-    "SelfcalError", "Session", "Station", "Tolerances", "Verdict", "WarningKind", "calibrate", "load_session",
-    "pose_to_transform", "result_to_dict", "transform_to_pose", "write_session",
+    "SelfcalError", "Session", "Station", "Tolerances", "Verdict", "WarningKind", "calibrate", "load_result",
+    "load_session",
+    "pose_to_transform", "result_to_dict", "save_result", "transform_to_pose", "write_session",
 ]

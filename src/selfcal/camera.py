@@ -7,7 +7,7 @@ convention). The camera frame has x to the right, y down and z forward along the
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
+from selfcal._compat import StrEnum
 
 import numpy as np
 

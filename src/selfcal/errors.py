@@ -7,7 +7,7 @@ wrong and says what to do about it.
 
 from __future__ import annotations
 
-from enum import StrEnum
+from selfcal._compat import StrEnum
 
 
 class SelfcalError(Exception):

@@ -13,7 +13,7 @@ translation, ``R_j`` of eq. (18) for a pure rotation, and ``(R_j, b_j)`` of eq. 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import StrEnum
+from selfcal._compat import StrEnum
 
 import numpy as np
 

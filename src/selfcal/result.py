@@ -7,13 +7,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import StrEnum
+from selfcal._compat import StrEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from selfcal.camera import Distortion, Intrinsics
-from selfcal.geometry import invert_transform
+from selfcal.geometry import invert_transform, transform_to_pose
+from selfcal.plain import array, finite, matrix_to_list, number
 
 if TYPE_CHECKING:
     from selfcal.session import Session
@@ -37,6 +38,7 @@ class WarningKind(StrEnum):
     NOISE_NOT_ESTIMATED = "noise-not-estimated"  # robot_noise="auto" could not separate a noise group
     PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
     OUTLIER = "outlier"  # an observation that fails the outlier test (left out, or left over)
+    UNKNOWN = "unknown"  # read from a result file of selfcal 0.1, which wrote no warning kinds
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,13 @@ class Uncertainty:
     names: tuple[str, ...]
     covariance: np.ndarray
     condition: float
+
+    def as_dict(self) -> dict:
+        return {"parameters": list(self.names), "matrix": matrix_to_list(self.covariance), "condition": self.condition}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Uncertainty:
+        return cls(tuple(data["parameters"]), array(data["matrix"]), number(data.get("condition")))
 
     @property
     def std(self) -> dict[str, float]:
@@ -113,6 +122,10 @@ class ResidualStructure:
     def as_dict(self) -> dict:
         return {"radial_px": self.radial_px, "radial_f": self.radial_f,
                 "station_offset_px": self.station_offset_px, "station_f": self.station_f}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ResidualStructure:
+        return cls(**{name: number(data[name]) for name in ("radial_px", "radial_f", "station_offset_px", "station_f")})
 
 
 @dataclass(frozen=True)
@@ -232,6 +245,26 @@ class FitReport:
                 "robust_noise_px": self.robust_noise_px, "outliers": [o.as_dict() for o in self.outliers],
                 "suspects": [o.as_dict() for o in self.suspects]}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> FitReport:
+        """The inverse of :meth:`as_dict` (``automatic_settings`` is derived, not read)."""
+        components = data.get("variance_components")
+        return cls(
+            converged=bool(data["converged"]), iterations=int(data["iterations"]), dof=int(data["dof"]),
+            noise_estimate_px=number(data["noise_estimate_px"]), pixel_noise_px=number(data["pixel_noise_px"]),
+            loss=data["loss"], loss_scale_px=number(data["loss_scale_px"]), skew=data["skew"],
+            distortion=data["distortion"],
+            robot_noise=None if data.get("robot_noise") is None else tuple(map(number, data["robot_noise"])),
+            distortion_choice=data.get("distortion_choice", "given"), distortion_scores=data.get("distortion_scores"),
+            distortion_undetermined=tuple(data.get("distortion_undetermined", ())),
+            variance_components=None if components is None else {
+                group: (number(c["weighted_squares"]), number(c["redundancy"])) for group, c in components.items()},
+            noise_estimates=data.get("noise_estimates"),
+            structure=None if data.get("structure") is None else ResidualStructure.from_dict(data["structure"]),
+            start=data.get("start"), robust_noise_px=number(data.get("robust_noise_px")),
+            suspects=tuple(Outlier.from_dict(o) for o in data.get("suspects", ())),
+            outliers=tuple(Outlier.from_dict(o) for o in data.get("outliers", ())))
+
 
 @dataclass(frozen=True)
 class Outlier:
@@ -256,6 +289,11 @@ class Outlier:
         return {"station": self.station, "point": self.point, "error_px": self.error_px,
                 "statistic": self.statistic, "critical": self.critical}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Outlier:
+        return cls(data["station"], data["point"], number(data["error_px"]), number(data["statistic"]),
+                   number(data["critical"]))
+
 
 @dataclass(frozen=True)
 class Downweighted:
@@ -269,6 +307,10 @@ class Downweighted:
     def as_dict(self) -> dict:
         return {"station": self.station, "point": self.point, "residual_px": self.residual_px,
                 "weight": self.weight}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Downweighted:
+        return cls(data["station"], data["point"], number(data["residual_px"]), number(data["weight"]))
 
 
 @dataclass(frozen=True)
@@ -308,6 +350,16 @@ class Residuals:
                    per_station=rms_by(station, session.names), per_point=rms_by(point, session.point_names),
                    count=int(len(squared)))
 
+    def as_dict(self) -> dict:
+        return {"rms_px": self.rms_px, "max_px": self.max_px, "count": self.count,
+                "per_station": self.per_station, "per_point": self.per_point}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Residuals:
+        return cls(rms_px=number(data["rms_px"]), max_px=number(data["max_px"]),
+                   per_station={k: number(v) for k, v in data["per_station"].items()},
+                   per_point={k: number(v) for k, v in data["per_point"].items()}, count=int(data["count"]))
+
 
 @dataclass(frozen=True)
 class Calibration:
@@ -346,6 +398,12 @@ class Calibration:
     verdict : Verdict or None
         ``good``, ``poor`` or ``failed`` (None until judged).
     verdict_reasons : tuple of str
+    image_size : tuple of int or None
+        ``(width, height)`` in pixels of the session's images (filled in by ``calibrate``).
+    point_names : tuple of str
+        The session's point labels, in the order of ``points_base``.
+    session_source : str or None
+        The file of the session, when it came from one.
     """
 
     method: str
@@ -363,6 +421,9 @@ class Calibration:
     fit: FitReport | None = None
     verdict: Verdict | None = None
     verdict_reasons: tuple[str, ...] = ()
+    image_size: tuple[int, int] | None = None
+    point_names: tuple[str, ...] = ()
+    session_source: str | None = None
 
     @property
     def K(self) -> np.ndarray:
@@ -373,3 +434,104 @@ class Calibration:
     def T_camera_flange(self) -> np.ndarray:
         """The paper's ``(Rm, pm)``: ``X_camera = Rm X_flange + pm``."""
         return invert_transform(self.T_flange_camera)
+
+    def to_opencv(self) -> OpenCVCalibration:
+        """The calibration as OpenCV's functions take it (``cv2.undistortPoints``, ``cv2.projectPoints``, the
+        output of ``cv2.calibrateHandEye``); translation in ``length_unit``."""
+        return OpenCVCalibration(camera_matrix=self.K, dist_coeffs=np.append(self.distortion.vector, 0.0),
+                                 image_size=self.image_size, R_cam2gripper=self.T_flange_camera[:3, :3].copy(),
+                                 t_cam2gripper=self.T_flange_camera[:3, 3:].copy())
+
+    def to_dict(self) -> dict:
+        """The calibration as plain JSON values: the body of a ``selfcal-result/1`` file
+        (:mod:`selfcal.io.result_file` adds the file's header). NaN is written ``null``."""
+        uncertainty = self.uncertainty
+        points = {}
+        if self.points_base is not None:
+            names = self.point_names or [str(k) for k in range(len(self.points_base))]
+            points = {name: p.tolist() for name, p in zip(names, self.points_base) if np.all(np.isfinite(p))}
+        pose = transform_to_pose(self.T_flange_camera, "xyz_quat_xyzw", degrees=True)
+        return finite({
+            "method": self.method,
+            "units": {"length": self.length_unit, "angle": "deg"},
+            "image_size": None if self.image_size is None else [int(v) for v in self.image_size],
+            "intrinsics": self.intrinsics.as_dict(),
+            "K": matrix_to_list(self.K),
+            "T_flange_camera": matrix_to_list(self.T_flange_camera),
+            "T_camera_flange": matrix_to_list(self.T_camera_flange),
+            "T_flange_camera_xyz_quat_xyzw": {"translation": pose[:3], "quaternion_xyzw": pose[3:]},
+            "stations": {"reference": self.reference,
+                         **{group: list(names) for group, names in self.motion_groups.items()}},
+            "distortion": {"model": str(self.distortion.model),
+                           **dict(zip(("k1", "k2", "p1", "p2"), self.distortion.vector.tolist())),
+                           "opencv": self.to_opencv().dist_coeffs.tolist()},
+            "std_errors": None if uncertainty is None else uncertainty.std,
+            "covariance": None if uncertainty is None else uncertainty.as_dict(),
+            "residuals": None if self.residuals is None else self.residuals.as_dict(),
+            "verdict": None if self.verdict is None else str(self.verdict),
+            "verdict_reasons": list(self.verdict_reasons),
+            "downweighted": [d.as_dict() for d in self.downweighted],
+            "point_names": list(self.point_names),
+            "points_base": points,
+            "fit": {} if self.fit is None else self.fit.as_dict(),
+            "warnings": [w.message for w in self.warnings],
+            "warning_kinds": [str(w.kind) for w in self.warnings],
+        })
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Calibration:
+        """The inverse of :meth:`to_dict`; also reads the result files of selfcal 0.1 (without image size,
+        point names or warning kinds). Raises KeyError or ValueError on content that is not a result."""
+        stations = dict(data["stations"])
+        reference = stations.pop("reference")
+        kinds = data.get("warning_kinds") or [None] * len(data.get("warnings", ()))
+        point_names = tuple(data.get("point_names") or ())
+        points = data.get("points_base") or {}
+        points_base = None
+        if points:
+            names = point_names or tuple(points)
+            points_base = np.array([points.get(name, [np.nan] * 3) for name in names], dtype=float)
+        covariance = data.get("covariance")
+        if covariance is not None and "condition" not in covariance:
+            covariance = {**covariance, "condition": None}
+        distortion = data.get("distortion") or {}
+        return cls(
+            method=data["method"], intrinsics=Intrinsics(**{k: number(v) for k, v in data["intrinsics"].items()}),
+            T_flange_camera=array(data["T_flange_camera"]), length_unit=data["units"]["length"], reference=reference,
+            motion_groups={group: tuple(names) for group, names in stations.items()},
+            warnings=tuple(CalibrationWarning(WarningKind(kind) if kind else WarningKind.UNKNOWN, message)
+                           for kind, message in zip(kinds, data.get("warnings", ()))),
+            distortion=Distortion.from_dict({k: number(distortion.get(k)) for k in ("k1", "k2", "p1", "p2")},
+                                            distortion.get("model", "none")),
+            uncertainty=None if covariance is None else Uncertainty.from_dict(covariance),
+            residuals=None if data.get("residuals") is None else Residuals.from_dict(data["residuals"]),
+            downweighted=tuple(Downweighted.from_dict(d) for d in data.get("downweighted", ())),
+            points_base=points_base, fit=FitReport.from_dict(data["fit"]) if data.get("fit") else None,
+            verdict=None if data.get("verdict") is None else Verdict(data["verdict"]),
+            verdict_reasons=tuple(data.get("verdict_reasons", ())),
+            image_size=None if data.get("image_size") is None else tuple(int(v) for v in data["image_size"]),
+            point_names=point_names)
+
+
+@dataclass(frozen=True)
+class OpenCVCalibration:
+    """A calibration in OpenCV's terms (see :meth:`Calibration.to_opencv`).
+
+    Attributes
+    ----------
+    camera_matrix : numpy.ndarray, shape (3, 3)
+    dist_coeffs : numpy.ndarray, shape (5,)
+        ``k1, k2, p1, p2, k3`` (``k3`` is 0: selfcal does not estimate it).
+    image_size : tuple of int or None
+        ``(width, height)``.
+    R_cam2gripper : numpy.ndarray, shape (3, 3)
+        The rotation of ``T_flange_camera`` (``cv2.calibrateHandEye``'s output names).
+    t_cam2gripper : numpy.ndarray, shape (3, 1)
+        The camera origin in the flange frame, in the calibration's length unit.
+    """
+
+    camera_matrix: np.ndarray
+    dist_coeffs: np.ndarray
+    image_size: tuple[int, int] | None
+    R_cam2gripper: np.ndarray
+    t_cam2gripper: np.ndarray

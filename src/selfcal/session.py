@@ -9,6 +9,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from selfcal.errors import InputError
+from selfcal.geometry import MATRIX_ORTHONORMALITY_TOLERANCE
+from selfcal.units import LENGTH_UNITS_IN_MM
+
 
 @dataclass(frozen=True)
 class Station:
@@ -118,14 +122,72 @@ class Session:
         images : list of str, optional
             Image file of each station.
         source : str, optional
+
+        Raises
+        ------
+        InputError
+            On what a session file would be refused for: shapes that do not match, a pose that is not a rigid
+            transform (a non-orthonormal rotation, a last row other than ``[0, 0, 0, 1]``, NaN), an infinite
+            image point, an unknown length unit, a bad image size, duplicate or unknown names.
         """
-        names = list(names) if names is not None else [str(i) for i in range(len(T_base_flange))]
+        label = source or "<session>"
+
+        def fail(message: str) -> InputError:
+            return InputError(f"{label}: {message}")
+
+        T_base_flange = np.asarray(T_base_flange, dtype=float)
+        points_px = np.asarray(points_px, dtype=float)
+        if T_base_flange.ndim != 3 or T_base_flange.shape[1:] != (4, 4) or len(T_base_flange) == 0:
+            raise fail(f"T_base_flange must be (S, 4, 4) with S >= 1 stations, got shape {T_base_flange.shape}")
+        if points_px.ndim != 3 or points_px.shape[0] != len(T_base_flange) or points_px.shape[2] != 2:
+            raise fail(f"points_px must be (S, N, 2) with S = {len(T_base_flange)} stations, got shape "
+                       f"{points_px.shape}")
+        names = [str(i) for i in range(len(T_base_flange))] if names is None else [str(n) for n in names]
         images = list(images) if images is not None else [None] * len(names)
-        stations = tuple(Station(name, np.asarray(T_base_flange[i], dtype=float), np.asarray(points_px[i], dtype=float),
-                                 images[i]) for i, name in enumerate(names))
-        return cls(stations, names[0] if reference is None else reference, length_unit, tuple(image_size),
-                   tuple(point_names), source)
+        if len(names) != len(T_base_flange) or len(images) != len(names):
+            raise fail(f"{len(names)} station names and {len(images)} images for {len(T_base_flange)} poses")
+        if len(set(names)) != len(names) or not all(n.strip() and n.isprintable() for n in names):
+            raise fail("station names must be unique, non-empty and printable")
+        _check_rigid(T_base_flange, names, fail)
+        bad = np.isinf(points_px) | (np.abs(np.nan_to_num(points_px)) >= 1e300)
+        if bad.any():
+            station, point = np.argwhere(bad.any(axis=2))[0]
+            raise fail(f"station {names[station]!r}, point {point}: {points_px[station, point].tolist()} is not a "
+                       "pixel position; use NaN for a point that is not seen")
+        if length_unit not in LENGTH_UNITS_IN_MM:
+            raise fail(f"length_unit is {length_unit!r}; use one of {', '.join(LENGTH_UNITS_IN_MM)}")
+        size = tuple(image_size)
+        if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0
+                                     for v in size):
+            raise fail(f"image_size must be (width, height) in whole pixels, got {image_size!r}")
+        reference = names[0] if reference is None else str(reference)
+        if reference not in names:
+            raise fail(f"reference {reference!r} is not a station")
+        point_names = tuple(str(p) for p in point_names)
+        if point_names and (len(point_names) != points_px.shape[1] or len(set(point_names)) != len(point_names)):
+            raise fail(f"point_names must be {points_px.shape[1]} unique labels, one per point")
+        stations = tuple(Station(name, T_base_flange[i].copy(), points_px[i].copy(), images[i])
+                         for i, name in enumerate(names))
+        return cls(stations, reference, length_unit, (int(size[0]), int(size[1])), point_names, source)
 
     def label(self) -> str:
         """How messages name this session."""
         return self.source or "<session>"
+
+
+def _check_rigid(T: np.ndarray, names: list[str], fail) -> None:
+    """Refuse poses ``(S, 4, 4)`` that are not rigid transforms, naming the first bad station."""
+    R = T[:, :3, :3]
+    with np.errstate(invalid="ignore"):
+        error = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(np.nan_to_num(R))
+    finite = np.all(np.isfinite(T), axis=(1, 2))
+    last_row = np.all(np.abs(T[:, 3] - [0.0, 0.0, 0.0, 1.0]) <= 1e-9, axis=1)
+    bad = ~finite | ~last_row | ~(error <= MATRIX_ORTHONORMALITY_TOLERANCE) | (det < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        why = ("holds NaN or infinity" if not finite[i] else "has a last row other than [0, 0, 0, 1]"
+               if not last_row[i] else f"has a rotation block that is not a rotation (|R^T R - I| = {error[i]:.2g}, "
+               f"det = {det[i]:.4g})")
+        raise fail(f"station {names[i]!r}: T_base_flange {why}; give rigid transforms, translation in the "
+                   "session's length unit")

@@ -220,7 +220,9 @@ def test_refined_is_the_default_and_reports_uncertainty(tmp_path):
     assert set(result["residuals"]["per_station"]) == {"ref", "t1", "t2", "t3", "t4", "t5", "t6", "g1", "g2",
                                                        "g3", "g4"}
     assert len(result["points_base"]) == 8
-    assert result["distortion"] == {"model": "none", "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0}
+    assert result["distortion"] == {"model": "none", "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0,
+                                    "opencv": [0.0, 0.0, 0.0, 0.0, 0.0]}
+    assert result["image_size"] == [1000, 1000] and result["session"] == str(path)
     code, out, _ = run("solve", path, "--pixel-noise", 0.3)
     assert code == 0 and "+- " in out and "verdict  good" in out
 

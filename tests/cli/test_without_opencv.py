@@ -49,9 +49,9 @@ def test_an_image_command_without_opencv_fails_in_one_line(tmp_path):
         "'--pose-format', 'csv:xyz_quat_wxyz', '--detector', 'circles', '--out', 'x.yaml']\n"
         "main()\n")
     assert code == 2 and "Traceback" not in err
-    assert err.strip().splitlines() == ["selfcal: error: 'selfcal extract' needs OpenCV (opencv-python-headless), "
-                                        "which is not installed; install it (pip install 'selfcal' brings it) or "
-                                        "use a command that reads no images"]
+    assert err.strip().splitlines() == ["selfcal: error: 'selfcal extract' needs OpenCV, which is not installed; "
+                                        "pip install 'selfcal[vision]' brings it (or any OpenCV wheel >= 4.10 for "
+                                        "OpenCV)"]
 
 
 def test_the_experiment_names_of_the_command_line_are_the_labs():
@@ -59,3 +59,24 @@ def test_the_experiment_names_of_the_command_line_are_the_labs():
 
     series = pytest.importorskip("selfcal.lab.series", reason="the lab needs OpenCV")
     assert set(EXPERIMENT_NAMES) == set(series.EXPERIMENTS)
+
+
+def test_the_demo_without_opencv_runs_its_first_part_and_says_how_to_get_the_second():
+    code, out, err = run_blocked("from selfcal.cli import main\nsys.argv = ['selfcal', 'demo']\nmain()\n")
+    assert code == 0, err
+    assert "part 1" in out and "verdict good" in out
+    assert "part 2 (rendered images -> extract -> solve) needs OpenCV" in out and "selfcal[vision]" in out
+
+
+def test_solve_and_export_run_without_opencv(tmp_path):
+    session, result = tmp_path / "rich.yaml", tmp_path / "rich.result.json"
+    code, out, err = run_blocked(
+        "from selfcal.cli import main\n"
+        f"sys.argv = ['selfcal', 'simulate', '--scene', 'rich', '--out', {str(session)!r}]\n"
+        "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+        "import selfcal\n"
+        f"selfcal.save_result(selfcal.calibrate(selfcal.load_session({str(session)!r})), {str(result)!r})\n"
+        f"sys.argv = ['selfcal', 'export', {str(result)!r}, '--to', 'urdf']\n"
+        "main()\n")
+    assert code == 0, err
+    assert '<joint name="tool0_to_camera_optical_frame" type="fixed">' in out

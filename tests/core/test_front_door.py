@@ -14,7 +14,8 @@ def test_the_examples_of_the_front_door_run():
 
 def test_the_front_door_exports_what_a_user_needs():
     for name in ("load_session", "calibrate", "Calibration", "Session", "Station", "Intrinsics", "RefineOptions",
-                 "InputError", "DegenerateError", "SelfcalError", "result_to_dict"):
+                 "InputError", "DegenerateError", "SelfcalError", "result_to_dict", "save_result", "load_result",
+                 "__version__"):
         assert hasattr(selfcal, name), name
     assert set(selfcal.__all__) <= set(dir(selfcal))
 
@@ -24,3 +25,16 @@ def test_the_examples_of_the_planner_run():
 
     failures, tried = doctest.testmod(selfcal.planning, optionflags=doctest.ELLIPSIS)
     assert tried >= 5 and failures == 0
+
+
+def test_the_examples_of_the_exports_run():
+    import selfcal.exports
+
+    failures, tried = doctest.testmod(selfcal.exports, optionflags=doctest.ELLIPSIS)
+    assert tried >= 2 and failures == 0
+
+
+def test_the_version_has_one_source():
+    from importlib.metadata import version
+
+    assert selfcal.__version__ == version("selfcal")

@@ -59,7 +59,8 @@ def _solve_json(path: Path, options: list[str]) -> dict:
     record = {"exit": code}
     if out.strip():
         result = json.loads(out)
-        result.pop("session", None)
+        for key in ("session", "session_sha256", "selfcal_version"):
+            result.pop(key, None)
         record["result"] = result
     record["error"] = err.strip()
     return record

@@ -149,3 +149,15 @@ def test_a_small_extraction_stays_small_in_memory(wall):
     assert done.returncode == 0, done.stderr
     peak_gb = float(done.stdout.split()[-1])
     assert 0.05 < peak_gb < 1.0, peak_gb
+
+
+def test_farthest_point_sampling_never_picks_a_point_twice():
+    """Tracks first seen at the same pixel tie at distance zero; they were once picked over and over (the same
+    track ten times in one rough calibration)."""
+    from selfcal.vision.tracking import farthest_point_sampling
+
+    points = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 10.0], [0.0, 10.0], [5.0, 5.0]])
+    for count in range(1, len(points)):
+        chosen = farthest_point_sampling(points, count)
+        assert len(chosen) == count and len(set(chosen)) == count
+    assert farthest_point_sampling(points, 4) == [5, 0, 1, 3]  # the centroid's nearest, then the farthest each time

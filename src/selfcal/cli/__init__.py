@@ -8,12 +8,13 @@ be computed (one line on stderr), 3 an internal error.
 from selfcal.cli.app import cli, main
 from selfcal.cli.demo import demo
 from selfcal.cli.experiment import experiment
+from selfcal.cli.export import export
 from selfcal.cli.extract import extract
 from selfcal.cli.plan import plan
 from selfcal.cli.simulate import simulate
 from selfcal.cli.solve import solve
 
-for _command in (solve, plan, extract, simulate, demo, experiment):
+for _command in (solve, export, plan, extract, simulate, demo, experiment):
     cli.add_command(_command)
 
 __all__ = ["cli", "main"]

@@ -17,8 +17,8 @@ INPUT_ERROR_EXIT = 2
 FAILED_VERDICT_EXIT = 1
 INTERNAL_ERROR_EXIT = 3
 
-#: The optional libraries some commands import when they run, and the package that brings each.
-OPTIONAL_LIBRARIES = {"cv2": "OpenCV (opencv-python-headless)", "matplotlib": "matplotlib", "tqdm": "tqdm"}
+#: The optional libraries some commands import when they run, and the extra of selfcal that brings each.
+OPTIONAL_LIBRARIES = {"cv2": ("OpenCV", "vision"), "matplotlib": ("matplotlib", "lab"), "tqdm": ("tqdm", "vision")}
 
 
 class CommandError(click.ClickException):
@@ -39,9 +39,10 @@ class _Group(click.Group):
         except ModuleNotFoundError as error:
             if error.name not in OPTIONAL_LIBRARIES:
                 raise
-            raise CommandError(f"'selfcal {ctx.invoked_subcommand}' needs {OPTIONAL_LIBRARIES[error.name]}, which is "
-                               "not installed; install it (pip install 'selfcal' brings it) or use a command that "
-                               "reads no images") from None
+            library, extra = OPTIONAL_LIBRARIES[error.name]
+            raise CommandError(f"'selfcal {ctx.invoked_subcommand}' needs {library}, which is not installed; "
+                               f"pip install 'selfcal[{extra}]' brings it (or any OpenCV wheel >= 4.10 for "
+                               "OpenCV)") from None
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import tempfile
 from pathlib import Path
 
@@ -57,8 +58,13 @@ def demo(image_noise, seed, out, no_images):
         outside = [w for w in calibration.warnings if w.kind == WarningKind.OUTSIDE_IMAGE]
         click.echo("warnings: the paper's rotations carry the points out of its 1000 x 1000 image:\n"
                    + "\n".join(f"  - {w}" for w in outside))
-        if not no_images:
-            _rendered_part(folder, seed, keep=bool(out))
+        if no_images:
+            return
+        if importlib.util.find_spec("cv2") is None:
+            click.echo("\nselfcal demo, part 2 (rendered images -> extract -> solve) needs OpenCV, which is not "
+                       "installed: pip install 'selfcal[vision]' brings it")
+            return
+        _rendered_part(folder, seed, keep=bool(out))
 
 
 def _rendered_part(folder: Path, seed: int, *, keep: bool) -> None:

@@ -3,7 +3,6 @@ a pose list the user already has."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import click
@@ -15,7 +14,7 @@ from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_po
 from selfcal.errors import InputError
 from selfcal.geometry import transform_to_pose
 from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
-from selfcal.io.pose_files import csv_columns
+from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.candidates import Bounds
 from selfcal.planning.check import check_poses
 from selfcal.planning.design import PROTOCOLS
@@ -104,11 +103,7 @@ def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, na
 
 
 def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str, angle_unit: str) -> None:
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["station", *csv_columns(convention)])
-        for name, T in zip(names, poses):
-            writer.writerow([name, *(f"{v:.9g}" for v in transform_to_pose(T, convention, degrees=angle_unit == "deg"))])
+    path.write_text(pose_csv_text(names, poses, convention, degrees=angle_unit == "deg"))
 
 
 @click.command()

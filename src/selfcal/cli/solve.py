@@ -84,7 +84,7 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
             continue
         verdict_failed |= calibration.verdict == Verdict.FAILED
         if as_json:
-            click.echo(json.dumps(result_to_dict(calibration, session=str(path), point_names=session.point_names)))
+            click.echo(json.dumps(result_to_dict(calibration, session=str(path))))
         else:
             if index:
                 click.echo("")

@@ -6,6 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.camera import Intrinsics
+from selfcal.exports.common import quaternion_xyzw
 from selfcal.geometry import invert_transform, rotation_difference_deg
 from selfcal.result import Calibration
 
@@ -14,10 +15,6 @@ _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
 
 def _rotvec_deg(T: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
-
-
-def _quat_wxyz(T: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(T[:3, :3]).as_quat(canonical=True, scalar_first=True)
 
 
 def _numbers(values, width: int = 12, digits: int = 4) -> str:
@@ -61,7 +58,7 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
         "hand-eye: camera pose in the flange frame, T_flange_camera (p_flange = T_flange_camera @ p_camera)",
         f"  translation ({unit})       {_numbers(T[:3, 3])}",
         f"  rotation vector (deg)    {_numbers(_rotvec_deg(T))}",
-        f"  quaternion (w, x, y, z)  {_numbers(_quat_wxyz(T), digits=6)}",
+        f"  quaternion (x, y, z, w)  {_numbers(quaternion_xyzw(T), digits=6)}   (ROS's order)",
         f"  paper's pm = T_camera_flange translation ({unit}) {_numbers(calibration.T_camera_flange[:3, 3])}",
     ]
     if std:

@@ -14,6 +14,7 @@ Formats (``selfcal extract --pose-format``):
 from __future__ import annotations
 
 import csv
+import io
 import re
 from glob import glob
 from pathlib import Path
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.geometry import parse_pose_convention, pose_to_transform
+from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
 from selfcal.io.structured import read_structured_file
 
 POSE_FORMATS = ("rowmajor4x4", "visp_yaml", "csv:<convention>")
@@ -51,6 +52,18 @@ def csv_columns(convention: str) -> list[str]:
     """The CSV column names of a pose convention."""
     parsed = parse_pose_convention(convention)
     return CSV_COLUMNS.get(parsed.name, _GENERIC_COLUMNS[parsed.kind])
+
+
+def pose_csv_text(names: list[str], poses: np.ndarray, convention: str, *, degrees: bool,
+                  name_column: str = "station") -> str:
+    """Poses ``(S, 4, 4)`` as a CSV with a header (``name_column`` and the convention's columns), as
+    :func:`read_pose_csv` reads it."""
+    handle = io.StringIO()
+    writer = csv.writer(handle, lineterminator="\n")
+    writer.writerow([name_column, *csv_columns(convention)])
+    for name, T in zip(names, poses):
+        writer.writerow([name, *(f"{v:.9g}" for v in transform_to_pose(T, convention, degrees=degrees))])
+    return handle.getvalue()
 
 
 def read_rowmajor4x4(path: str | Path) -> np.ndarray:

@@ -1,86 +1,109 @@
-"""``selfcal-result/1``: a calibration as JSON (the simulator's truth files are :mod:`selfcal.sim.truth_file`).
+"""``selfcal-result/1``: a calibration as a self-contained JSON file (the simulator's truth files are
+:mod:`selfcal.sim.truth_file`).
 
 A result::
 
-    {"format": "selfcal-result/1", "method": "sun2017", "session": "path",
-     "units": {"length": "mm", "angle": "deg"},
+    {"format": "selfcal-result/1", "selfcal_version": "0.2.0",
+     "session": "path", "session_sha256": "hex digest of the session file" or null,
+     "method": "refined", "units": {"length": "mm", "angle": "deg"},
+     "image_size": [width, height],
      "intrinsics": {"fu": ..., "fv": ..., "skew": ..., "u0": ..., "v0": ...},
      "K": [[...], [...], [0, 0, 1]],
      "T_flange_camera": 4x4, p_flange = T_flange_camera @ p_camera,
      "T_camera_flange": 4x4, the paper's (Rm, pm),
+     "T_flange_camera_xyz_quat_xyzw": {"translation": [x, y, z], "quaternion_xyzw": [x, y, z, w]},
      "stations": {"reference": "s0", "translations": [...], "rotations": [...], "general": [...],
                   "repeats": [...]},
-     "distortion": {"model": "k1", "k1": ..., "k2": 0, "p1": 0, "p2": 0},   # OpenCV's coefficients
+     "distortion": {"model": "k1", "k1": ..., "k2": 0, "p1": 0, "p2": 0,
+                    "opencv": [k1, k2, p1, p2, k3]},     # OpenCV's distCoeffs; k3 is always 0
      "std_errors": {"fu": ..., ..., "rotation_x_deg": ..., "translation_x": ...} or null,
-     "covariance": {"parameters": [...], "matrix": [[...]]} or null,
+     "covariance": {"parameters": [...], "matrix": [[...]], "condition": ...} or null,
      "residuals": {"rms_px": ..., "max_px": ..., "count": ..., "per_station": {...}, "per_point": {...}},
      "verdict": "good" | "poor" | "failed", "verdict_reasons": [...],
      "downweighted": [{"station": ..., "point": ..., "residual_px": ..., "weight": ...}],
-     "points_base": {"<point>": [x, y, z]}, "fit": {...},
-     "warnings": [...]}
+     "point_names": [...], "points_base": {"<point>": [x, y, z]}, "fit": {...},
+     "warnings": ["message", ...], "warning_kinds": ["outlier", ...]}
 
 Lengths are in the session's length unit, which ``units`` repeats; angles anywhere in the file are degrees.
 The hand-eye standard errors are about the camera frame's axes (``rotation_*_deg``) and along the flange
 frame's axes (``translation_*``, the camera position in the flange frame). A quantity that the data do not
-determine is ``null``, never NaN.
+determine is ``null``, never NaN. Files of selfcal 0.1 (without image size, version, checksum, quaternion or
+warning kinds) still load.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import hashlib
+import json
+from dataclasses import replace
+from pathlib import Path
 
+from selfcal._version import __version__
+from selfcal.errors import InputError
+from selfcal.io.structured import read_structured_file
 from selfcal.result import Calibration
 
 RESULT_FORMAT = "selfcal-result/1"
 
 
-def matrix_to_list(a: np.ndarray) -> list:
-    """A matrix as nested lists of floats, for JSON."""
-    return np.asarray(a, dtype=float).tolist()
+def file_sha256(path: str | Path) -> str | None:
+    """The SHA-256 of a file's bytes, or None when it cannot be read."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
-def _finite(value):
-    """Replace NaN and infinities by None, recursively (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if np.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
+def result_to_dict(calibration: Calibration, *, session: str | None = None, point_names=None) -> dict:
+    """The ``selfcal-result/1`` object of a calibration of the session file ``session`` (default: the file
+    the calibration's session was read from). ``point_names`` overrides the calibration's point labels."""
+    if point_names is not None:
+        calibration = replace(calibration, point_names=tuple(point_names))
+    session = session if session is not None else calibration.session_source
+    return {"format": RESULT_FORMAT, "selfcal_version": __version__, "session": session,
+            "session_sha256": None if session is None else file_sha256(session), **calibration.to_dict()}
 
 
-def result_to_dict(calibration: Calibration, *, session: str, point_names=None) -> dict:
-    """The ``selfcal-result/1`` object of a calibration of the session file ``session``."""
-    uncertainty = calibration.uncertainty
-    residuals = calibration.residuals
-    points = {}
-    if calibration.points_base is not None:
-        names = point_names or [str(k) for k in range(len(calibration.points_base))]
-        points = {name: p.tolist() for name, p in zip(names, calibration.points_base) if np.all(np.isfinite(p))}
-    return _finite({
-        "format": RESULT_FORMAT,
-        "method": calibration.method,
-        "session": session,
-        "units": {"length": calibration.length_unit, "angle": "deg"},
-        "intrinsics": calibration.intrinsics.as_dict(),
-        "K": matrix_to_list(calibration.K),
-        "T_flange_camera": matrix_to_list(calibration.T_flange_camera),
-        "T_camera_flange": matrix_to_list(calibration.T_camera_flange),
-        "stations": {"reference": calibration.reference,
-                     **{group: list(names) for group, names in calibration.motion_groups.items()}},
-        "distortion": {"model": str(calibration.distortion.model),
-                       **dict(zip(("k1", "k2", "p1", "p2"), calibration.distortion.vector.tolist()))},
-        "std_errors": None if uncertainty is None else uncertainty.std,
-        "covariance": None if uncertainty is None else {"parameters": list(uncertainty.names),
-                                                        "matrix": matrix_to_list(uncertainty.covariance)},
-        "residuals": None if residuals is None else {
-            "rms_px": residuals.rms_px, "max_px": residuals.max_px, "count": residuals.count,
-            "per_station": residuals.per_station, "per_point": residuals.per_point},
-        "verdict": None if calibration.verdict is None else str(calibration.verdict),
-        "verdict_reasons": list(calibration.verdict_reasons),
-        "downweighted": [d.as_dict() for d in calibration.downweighted],
-        "points_base": points,
-        "fit": {} if calibration.fit is None else calibration.fit.as_dict(),
-        "warnings": [w.message for w in calibration.warnings],
-    })
+def save_result(calibration: Calibration, path: str | Path, *, session: str | None = None) -> None:
+    """Write a ``selfcal-result/1`` JSON file (what ``selfcal solve --json`` prints, indented)."""
+    path = Path(path)
+    try:
+        path.write_text(json.dumps(result_to_dict(calibration, session=session), indent=1) + "\n")
+    except OSError as error:
+        raise InputError(f"{path}: cannot write the result ({error.strerror or error})") from None
+
+
+def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
+    """Validate parsed result content (see :func:`load_result`)."""
+    if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise InputError(f"{source}: not a {RESULT_FORMAT} file (format {found!r}); write one with "
+                         "'selfcal solve SESSION --json > result.json'")
+    try:
+        calibration = Calibration.from_dict(data)
+    except (KeyError, TypeError, ValueError, IndexError) as error:
+        field = error.args[0] if isinstance(error, KeyError) else error
+        raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {field!r} is missing or malformed; "
+                         "write it anew with 'selfcal solve SESSION --json'") from None
+    return replace(calibration, session_source=data.get("session"))
+
+
+def load_result(path: str | Path) -> Calibration:
+    """Read a result file (``selfcal solve --json`` output, one object, or :func:`save_result`'s file).
+
+    Raises
+    ------
+    InputError
+        If the file cannot be read or is not a ``selfcal-result/1`` file.
+    """
+    path = Path(path)
+    text = None
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        pass
+    lines = [line for line in (text or "").splitlines() if line.strip()]
+    if len(lines) > 1 and all(line.lstrip().startswith("{") and line.rstrip().endswith("}") for line in lines):
+        raise InputError(f"{path}: holds {len(lines)} results (one per session of 'selfcal solve --json'); "
+                         "write one session's result to a file of its own")
+    return result_from_dict(read_structured_file(path), source=str(path))

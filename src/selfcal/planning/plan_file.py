@@ -31,7 +31,7 @@ import numpy as np
 
 from selfcal.camera import Distortion
 from selfcal.errors import InputError
-from selfcal.io.result_file import matrix_to_list
+from selfcal.plain import matrix_to_list
 from selfcal.io.session_file import session_from_dict, session_to_dict
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.planning.guesses import Guesses

@@ -9,7 +9,7 @@ import numpy as np
 from selfcal.camera import Intrinsics
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform
-from selfcal.io.result_file import matrix_to_list
+from selfcal.plain import matrix_to_list
 from selfcal.io.session_file import write_session
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.session import Session

@@ -74,4 +74,5 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
     warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
     verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
-                   verdict_reasons=tuple(reasons))
+                   verdict_reasons=tuple(reasons), image_size=tuple(session.image_size),
+                   point_names=tuple(session.point_names), session_source=session.source)

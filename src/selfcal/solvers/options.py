@@ -8,7 +8,7 @@ method shares (the expected image noise, the station classification tolerances, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from enum import StrEnum
+from selfcal._compat import StrEnum
 
 import numpy as np
 

@@ -33,6 +33,7 @@ from selfcal.errors import InputError
 from selfcal.motions import MotionKind, classify_poses
 from selfcal.session import Session
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
+from selfcal.vision.progress import progress
 from selfcal.vision.board_tracking import track_board
 from selfcal.vision.boards import BoardDetector, parse_board
 from selfcal.vision.feature_tracking import DEFAULT_COUNT, FeatureTracker
@@ -123,7 +124,7 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
                          "name and line order, so the counts must match")
     if len(images) < 2:
         raise InputError("extract needs two or more images")
-    gray = [load_gray(path) for path in images]
+    gray = [load_gray(path) for path in progress(images, "reading images")]
     height, width = gray[0].shape
     for path, image in zip(images, gray):
         if image.shape != (height, width):

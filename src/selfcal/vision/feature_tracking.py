@@ -41,6 +41,7 @@ from selfcal.solvers import calibrate
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.options import Method, Options, Prior
 from selfcal.solvers.triangulation import triangulate_points
+from selfcal.vision.progress import progress
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
@@ -111,7 +112,7 @@ class FeatureTracker:
         self.size = gray[0].shape[::-1]
         self.notes: list[str] = []
         cv2.setRNGSeed(0)  # MAGSAC's and FLANN's sampling: the same images give the same tracks
-        self.keypoints: list[Keypoints] = [detect_keypoints(image, mask) for image in gray]
+        self.keypoints: list[Keypoints] = [detect_keypoints(image, mask) for image in progress(gray, "finding features")]
         matches = {pair: match_keypoints(self.keypoints[pair[0]], self.keypoints[pair[1]])
                    for pair in station_pairs(poses, ref)}
         tracks = assemble_tracks(self.keypoints, matches)

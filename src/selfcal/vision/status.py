@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
+from selfcal._compat import StrEnum
 
 
 class TrackStatus(StrEnum):

@@ -115,14 +115,17 @@ def parse_points_spec(spec: str | None, *, board: bool) -> PointsSpec:
 
 
 def farthest_point_sampling(points: np.ndarray, count: int) -> list[int]:
-    """Indices of ``count`` well-spread points: start near the centroid, then always the farthest."""
+    """Indices of ``count`` distinct, well-spread points: start near the centroid, then always the farthest
+    (points at the same place as a chosen one come last, never twice)."""
     if count >= len(points):
         return list(range(len(points)))
     chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
     distance = np.linalg.norm(points - points[chosen[0]], axis=1)
+    distance[chosen[0]] = -1.0
     while len(chosen) < count:
         chosen.append(int(np.argmax(distance)))
         distance = np.minimum(distance, np.linalg.norm(points - points[chosen[-1]], axis=1))
+        distance[chosen] = -1.0
     return chosen
 
 

@@ -1,0 +1,139 @@
+"""What every export needs: the frames and units of the hand-eye transform, and the header comment.
+
+The exported transform is ``T_<parent>_<child>``: ``parent`` is the flange frame (``tool0`` in ROS-Industrial,
+REP 199), ``child`` the camera's optical frame (z forward, x right, y down: the frame selfcal estimates), or,
+with ``mount_frame``, the camera's body frame of REP 103 (x forward, y left, z up), which many camera drivers
+put at the top of their own tf tree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from selfcal._version import __version__
+from selfcal.errors import InputError
+from selfcal.result import Calibration, Verdict
+from selfcal.units import LENGTH_UNITS_IN_MM
+
+#: ``T_optical_body``: the REP 103 body frame (x forward, y left, z up) seen from the optical frame (z forward,
+#: x right, y down); ROS drivers publish ``camera_link -> camera_optical_frame`` as its inverse.
+T_OPTICAL_BODY = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+#: Largest shift in pixels that dropping the skew may cause at the image's edge in a format without skew.
+SKEW_DROP_PX = 0.01
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How an export names and expresses the hand-eye transform.
+
+    Attributes
+    ----------
+    parent, child : str or None
+        Frame names (default ``tool0`` and ``camera_optical_frame``, or ``camera_link`` with ``mount_frame``).
+    mount_frame : bool
+        Export the flange-to-body transform (REP 103) instead of flange-to-optical.
+    camera_name : str
+        The camera's name where a format has one (camera_info, kalibr's topic).
+    length_unit : str or None
+        For the formats that have no fixed unit (``opencv-yaml``, ``pose:``): ``mm`` or ``m`` (default the
+        calibration's). ROS formats, kalibr and mrcal always use metres.
+    force : bool
+        Export a calibration whose verdict is ``failed``.
+    """
+
+    parent: str | None = None
+    child: str | None = None
+    mount_frame: bool = False
+    camera_name: str = "camera"
+    length_unit: str | None = None
+    force: bool = False
+
+    @property
+    def parent_frame(self) -> str:
+        return self.parent or "tool0"
+
+    @property
+    def child_frame(self) -> str:
+        return self.child or ("camera_link" if self.mount_frame else "camera_optical_frame")
+
+
+def hand_eye(calibration: Calibration, options: ExportOptions, length_unit: str = "m") -> np.ndarray:
+    """``T_<parent>_<child>`` (4x4), translation in ``length_unit``."""
+    T = calibration.T_flange_camera.copy()
+    T[:3, 3] *= LENGTH_UNITS_IN_MM[calibration.length_unit] / LENGTH_UNITS_IN_MM[length_unit]
+    return T @ T_OPTICAL_BODY if options.mount_frame else T
+
+
+def quaternion_xyzw(T: np.ndarray) -> list[float]:
+    """The rotation of ``T`` as a unit quaternion ``x, y, z, w`` with ``w >= 0`` (ROS's order)."""
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    return (q if q[3] >= 0 else -q).tolist()
+
+
+def rpy(T: np.ndarray) -> list[float]:
+    """URDF's roll, pitch, yaw in radians: rotations about the fixed x, then y, then z axes
+    (``R = Rz(yaw) Ry(pitch) Rx(roll)``)."""
+    return Rotation.from_matrix(T[:3, :3]).as_euler("xyz").tolist()
+
+
+def require_usable(calibration: Calibration, options: ExportOptions) -> None:
+    """Refuse to export a calibration whose verdict is ``failed`` (unless forced) or that has no image size."""
+    if calibration.verdict == Verdict.FAILED and not options.force:
+        reasons = "; ".join(calibration.verdict_reasons) or "see selfcal solve"
+        raise InputError(f"the calibration's verdict is failed ({reasons}); fix the session, or give --force to "
+                         "export it anyway")
+
+
+def require_image_size(calibration: Calibration, format_name: str) -> tuple[int, int]:
+    if calibration.image_size is None:
+        raise InputError(f"{format_name} needs the image size, which this result (written by selfcal 0.1) lacks; "
+                         "solve the session again to write a result that has it")
+    return calibration.image_size
+
+
+def require_no_skew(calibration: Calibration, format_name: str) -> None:
+    """Refuse a skew that a format without one would lose visibly (more than SKEW_DROP_PX at the edge)."""
+    intrinsics = calibration.intrinsics
+    height = calibration.image_size[1] if calibration.image_size else 2 * intrinsics.v0
+    shift = abs(intrinsics.skew) * max(intrinsics.v0, height - intrinsics.v0) / intrinsics.fv
+    if shift > SKEW_DROP_PX:
+        raise InputError(f"{format_name} has no skew, and this calibration's skew {intrinsics.skew:.3g} px moves "
+                         f"points up to {shift:.2g} px; solve with --skew zero to export it")
+
+
+def describe(calibration: Calibration, options: ExportOptions, length_unit: str = "m") -> list[str]:
+    """Comment lines for a file's header: provenance, verdict, frames and standard errors."""
+    lines = [f"written by selfcal {__version__} from a {calibration.method} calibration"
+             + (f" of {calibration.session_source}" if calibration.session_source else ""),
+             f"verdict: {calibration.verdict or 'not judged (a method run without selfcal.calibrate)'}"
+             + (f" ({'; '.join(calibration.verdict_reasons)})" if calibration.verdict_reasons else "")]
+    lines.append(f"hand-eye: T_{options.parent_frame}_{options.child_frame} (p_{options.parent_frame} = T "
+                 f"p_{options.child_frame}), lengths in {length_unit}; the child is the camera's "
+                 + ("body frame (REP 103: x forward, y left, z up)" if options.mount_frame else
+                    "optical frame (z forward, x right, y down)"))
+    if calibration.uncertainty is not None:
+        scale = LENGTH_UNITS_IN_MM[calibration.length_unit] / LENGTH_UNITS_IN_MM[length_unit]
+        std = calibration.uncertainty.std
+        pixels = ", ".join(f"{name} {value:.3g}" for name, value in std.items()
+                           if not name.startswith(("rotation_", "translation_")))
+        rotation = " ".join(f"{std[f'rotation_{a}_deg']:.3g}" for a in "xyz")
+        translation = " ".join(f"{std[f'translation_{a}'] * scale:.3g}" for a in "xyz")
+        lines.append(f"standard errors: {pixels} (pixels; distortion coefficients unitless)")
+        lines.append(f"standard errors: hand-eye rotation {rotation} deg (about the optical frame's x y z), "
+                     f"translation {translation} {length_unit} (along the flange's x y z)")
+    else:
+        lines.append(f"standard errors: none (method {calibration.method} gives none; use method refined)")
+    return lines
+
+
+def comment_block(lines: list[str], prefix: str = "# ") -> str:
+    return "".join(f"{prefix}{line}\n" for line in lines)
+
+
+def numbers(values, digits: int = 12) -> str:
+    """Numbers as a comma-separated list in ``[...]``, with enough digits to round-trip a calibration."""
+    return "[" + ", ".join(f"{float(v):.{digits}g}" for v in values) + "]"

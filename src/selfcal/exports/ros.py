@@ -1,0 +1,136 @@
+"""The ROS formats: ``ros-camera-info`` (camera_calibration_parsers' YAML), ``ros-tf`` (a TransformStamped
+with the static_transform_publisher command lines of ROS 1 and ROS 2), ``urdf`` (a fixed joint),
+``easy-handeye`` / ``easy-handeye2`` (their calibration files) and ``moveit`` / ``moveit1`` (the launch files
+MoveIt's hand-eye calibration writes). Lengths in metres, quaternions ``x, y, z, w``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, quaternion_xyzw,
+                                    require_image_size, rpy)
+from selfcal.result import Calibration
+
+
+def _pose(calibration: Calibration, options: ExportOptions) -> tuple[list[float], list[float]]:
+    """Translation (metres) and quaternion ``x, y, z, w`` of the exported hand-eye transform."""
+    T = hand_eye(calibration, options)
+    return T[:3, 3].tolist(), quaternion_xyzw(T)
+
+
+def _g(value: float) -> str:
+    return f"{value:.12g}"
+
+
+def ros1_command(calibration: Calibration, options: ExportOptions) -> str:
+    t, q = _pose(calibration, options)
+    return ("rosrun tf2_ros static_transform_publisher " + " ".join(map(_g, [*t, *q]))
+            + f" {options.parent_frame} {options.child_frame}")
+
+
+def ros2_arguments(calibration: Calibration, options: ExportOptions) -> list[str]:
+    t, q = _pose(calibration, options)
+    values = dict(zip(("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw"), map(_g, [*t, *q])))
+    return ["--frame-id", options.parent_frame, "--child-frame-id", options.child_frame,
+            *(item for pair in values.items() for item in pair)]
+
+
+def ros2_command(calibration: Calibration, options: ExportOptions) -> str:
+    return "ros2 run tf2_ros static_transform_publisher " + " ".join(ros2_arguments(calibration, options))
+
+
+def camera_info(calibration: Calibration, options: ExportOptions) -> str:
+    width, height = require_image_size(calibration, "ros-camera-info")
+    opencv = calibration.to_opencv()
+    P = np.hstack([opencv.camera_matrix, np.zeros((3, 1))])
+
+    def matrix(name: str, values: np.ndarray) -> str:
+        return f"{name}:\n  rows: {values.shape[0]}\n  cols: {values.shape[1]}\n  data: {numbers(values.ravel())}\n"
+
+    lines = [line for line in describe(calibration, options)
+             if not line.startswith(("hand-eye", "standard errors: hand-eye"))]
+    return (comment_block(lines + ["projection_matrix is [camera_matrix | 0]: the camera_info of an unrectified "
+                                   "monocular camera"])
+            + f"image_width: {width}\nimage_height: {height}\ncamera_name: {options.camera_name}\n"
+            + matrix("camera_matrix", opencv.camera_matrix) + "distortion_model: plumb_bob\n"
+            + matrix("distortion_coefficients", opencv.dist_coeffs.reshape(1, 5))
+            + matrix("rectification_matrix", np.eye(3)) + matrix("projection_matrix", P))
+
+
+def tf(calibration: Calibration, options: ExportOptions) -> str:
+    t, q = _pose(calibration, options)
+    return (comment_block(describe(calibration, options)
+                          + ["publish it with", "  ROS 2: " + ros2_command(calibration, options),
+                             "  ROS 1: " + ros1_command(calibration, options)])
+            + f"header:\n  frame_id: {options.parent_frame}\nchild_frame_id: {options.child_frame}\n"
+            + "transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
+            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+
+
+def urdf(calibration: Calibration, options: ExportOptions) -> str:
+    T = hand_eye(calibration, options)
+    parent, child = options.parent_frame, options.child_frame
+    notes = describe(calibration, options) + ["rpy: roll, pitch, yaw in radians about the fixed x, y, z axes; "
+                                              f"add <link name=\"{child}\"/> if the robot description has none"]
+    return ("".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in notes)
+            + f'<joint name="{parent}_to_{child}" type="fixed">\n  <parent link="{parent}"/>\n'
+            + f'  <child link="{child}"/>\n'
+            + f'  <origin xyz="{" ".join(map(_g, T[:3, 3]))}" rpy="{" ".join(map(_g, rpy(T)))}"/>\n</joint>\n')
+
+
+def _easy_handeye_frames(options: ExportOptions) -> dict:
+    return {"robot_base_frame": "base_link", "robot_effector_frame": options.parent_frame,
+            "tracking_base_frame": options.child_frame, "tracking_marker_frame": "",
+            "move_group_namespace": "/", "move_group": "manipulator"}
+
+
+def easy_handeye(calibration: Calibration, options: ExportOptions) -> str:
+    """easy_handeye (ROS 1): ``~/.ros/easy_handeye/<namespace>.yaml``, its HandeyeCalibration.to_dict layout."""
+    t, q = _pose(calibration, options)
+    frames = _easy_handeye_frames(options)
+    return (comment_block(describe(calibration, options))
+            + "parameters:\n  namespace: /selfcal_eye_on_hand/\n  eye_on_hand: true\n"
+            + "".join(f"  {k}: '{v}'\n" for k, v in frames.items())
+            + "transformation:\n" + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("x", "y", "z"), t))
+            + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("qx", "qy", "qz", "qw"), q)))
+
+
+def easy_handeye2(calibration: Calibration, options: ExportOptions) -> str:
+    """easy_handeye2 (ROS 2): ``~/.ros2/easy_handeye2/calibrations/<name>.calib``."""
+    t, q = _pose(calibration, options)
+    frames = _easy_handeye_frames(options)
+    return (comment_block(describe(calibration, options))
+            + "parameters:\n  name: selfcal\n  calibration_type: eye_in_hand\n"
+            + "".join(f"  {k}: '{frames[k]}'\n" for k in ("robot_base_frame", "robot_effector_frame",
+                                                          "tracking_base_frame", "tracking_marker_frame"))
+            + "  freehand_robot_movement: true\n  move_group_namespace: /\n  move_group: manipulator\n"
+            + "transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
+            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+
+
+def moveit(calibration: Calibration, options: ExportOptions) -> str:
+    """MoveIt 2 calibration's ``camera_pose.launch.py``: a static_transform_publisher node."""
+    arguments = ros2_arguments(calibration, options)
+    listed = "".join(f"                {a!r},\n".replace("'", '"') for a in arguments)
+    return (f'""" Static transform publisher of a selfcal hand-eye calibration """\n'
+            f'""" EYE-IN-HAND: {options.parent_frame} -> {options.child_frame} """\n'
+            + comment_block(describe(calibration, options))
+            + "from launch import LaunchDescription\nfrom launch_ros.actions import Node\n\n\n"
+            + "def generate_launch_description() -> LaunchDescription:\n    nodes = [\n        Node(\n"
+            + '            package="tf2_ros",\n            executable="static_transform_publisher",\n'
+            + '            output="log",\n            arguments=[\n' + listed + "            ],\n        ),\n"
+            + "    ]\n    return LaunchDescription(nodes)\n")
+
+
+def moveit1(calibration: Calibration, options: ExportOptions) -> str:
+    """MoveIt 1 calibration's launch file: a tf2_ros static_transform_publisher node."""
+    T = hand_eye(calibration, options)
+    t, q = _pose(calibration, options)
+    notes = describe(calibration, options) + [
+        "The rpy below uses the extrinsic XYZ convention (as in a URDF), radians",
+        f'xyz="{" ".join(map(_g, t))}" rpy="{" ".join(map(_g, rpy(T)))}"']
+    return ("<launch>\n" + "".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in notes)
+            + f'<node pkg="tf2_ros" type="static_transform_publisher" name="{options.child_frame}_broadcaster"\n'
+            + f'      args="{" ".join(map(_g, [*t, *q]))} {options.parent_frame} {options.child_frame}" />\n'
+            + "</launch>\n")

@@ -1,0 +1,19 @@
+"""A progress bar on stderr for the per-image steps of a long extraction (tqdm's, when it is installed; nothing
+when the output is not a terminal or the images are few)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+#: Fewer images than this get no progress bar: they take seconds.
+PROGRESS_MIN_IMAGES = 20
+
+
+def progress(items: Sequence, what: str):
+    """``items``, iterated with a progress bar labelled ``what`` on long runs."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return items
+    return tqdm(items, desc=what, unit="image", leave=False,
+                disable=None if len(items) >= PROGRESS_MIN_IMAGES else True)
