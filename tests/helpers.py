@@ -6,6 +6,8 @@ import numpy as np
 import csv
 import importlib.util
 import os
+import re
+import shlex
 from pathlib import Path
 
 from click.testing import CliRunner
@@ -126,6 +128,45 @@ def central_differences(f, x, step=1e-6):
         dx[i] = step * max(1.0, abs(x[i]))
         J[:, i] = (f(x + dx) - f(x - dx)) / (2 * dx[i])
     return J
+
+
+NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def same_up_to_rounding(expected: str, actual: str, relative: float = 1e-6) -> bool:
+    """Whether two printed texts are the same but for numbers within ``relative`` of each other."""
+    if NUMBER.sub("#", expected) != NUMBER.sub("#", actual):
+        return False
+    return all(abs(float(e) - float(a)) <= relative * max(abs(float(e)), 1e-9)
+               for e, a in zip(NUMBER.findall(expected), NUMBER.findall(actual)))
+
+
+def documented_commands(text: str) -> list[tuple[str, str | None]]:
+    """The ``sh`` blocks of a page, one command each, with the output block (``text`` or ``yaml``) that
+    follows it, if any."""
+    blocks = re.findall(r"```(\w+)\n(.*?)```", text, re.S)
+    pairs = []
+    for i, (kind, body) in enumerate(blocks):
+        if kind != "sh":
+            continue
+        following = blocks[i + 1] if i + 1 < len(blocks) and blocks[i + 1][0] in ("text", "yaml") else None
+        commands = [line.split(" #")[0].strip() for line in body.splitlines() if line.strip()]
+        for k, command in enumerate(commands):
+            pairs.append((command, following[1] if following and k == len(commands) - 1 else None))
+    return pairs
+
+
+def run_documented(command: str, substitutions: dict[str, str] | None = None) -> tuple[int, str, str]:
+    """Run one documented ``selfcal ...`` command in-process (``> FILE`` writes its stdout to FILE)."""
+    for name, value in (substitutions or {}).items():
+        command = command.replace(name, value)
+    words, _, target = command.partition(" > ")
+    arguments = shlex.split(words)
+    assert arguments[0] == "selfcal", command
+    code, out, err = run_cli(*arguments[1:])
+    if target:
+        Path(target.strip()).write_text(out)
+    return code, out, err
 
 
 def run_cli(*args):

@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 from selfcal.cli.experiment import EXPERIMENT_NAMES
 
 BLOCKED = ("cv2", "matplotlib", "tqdm")
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 #: Run a command with the optional libraries made unimportable (``import cv2`` raises ImportError).
 PRELUDE = "import sys\nfor name in {blocked!r}: sys.modules[name] = None\n"
 
@@ -50,8 +52,7 @@ def test_an_image_command_without_opencv_fails_in_one_line(tmp_path):
         "main()\n")
     assert code == 2 and "Traceback" not in err
     assert err.strip().splitlines() == ["selfcal: error: 'selfcal extract' needs OpenCV, which is not installed; "
-                                        "pip install 'selfcal[vision]' brings it (or any OpenCV wheel >= 4.10 for "
-                                        "OpenCV)"]
+                                        "pip install 'selfcal[vision]' brings it (or any OpenCV wheel >= 4.10)"]
 
 
 def test_the_experiment_names_of_the_command_line_are_the_labs():
@@ -80,3 +81,13 @@ def test_solve_and_export_run_without_opencv(tmp_path):
         "main()\n")
     assert code == 0, err
     assert '<joint name="tool0_to_camera_optical_frame" type="fixed">' in out
+
+
+def test_the_report_without_matplotlib_names_its_extra(tmp_path):
+    code, out, err = run_blocked(
+        "from selfcal.cli import main\n"
+        f"sys.argv = ['selfcal', 'report', {str(EXAMPLES / 'cell.yaml')!r}, '--out', {str(tmp_path / 'page')!r}]\n"
+        "main()\n")
+    assert code == 2 and "Traceback" not in err
+    assert err.strip().splitlines() == ["selfcal: error: 'selfcal report' needs matplotlib, which is not installed; "
+                                        "pip install 'selfcal[report]' brings it"]

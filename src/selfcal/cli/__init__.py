@@ -1,5 +1,6 @@
 """The ``selfcal`` command line: one module per command, each parsing its options, calling one library
-function and printing. Only ``extract``, ``simulate --render`` and ``demo`` import OpenCV, when they run.
+function and printing. Only ``extract``, ``simulate --render``, ``demo`` and ``report`` import OpenCV (and ``report`` and
+``experiment`` matplotlib), when they run.
 
 Exit codes: 0 success, 1 a calibration whose verdict is ``failed``, 2 bad input or a calibration that cannot
 be computed (one line on stderr), 3 an internal error.
@@ -11,10 +12,11 @@ from selfcal.cli.experiment import experiment
 from selfcal.cli.export import export
 from selfcal.cli.extract import extract
 from selfcal.cli.plan import plan
+from selfcal.cli.report import report
 from selfcal.cli.simulate import simulate
 from selfcal.cli.solve import solve
 
-for _command in (solve, export, plan, extract, simulate, demo, experiment):
+for _command in (solve, export, report, plan, extract, simulate, demo, experiment):
     cli.add_command(_command)
 
 __all__ = ["cli", "main"]

@@ -18,7 +18,8 @@ FAILED_VERDICT_EXIT = 1
 INTERNAL_ERROR_EXIT = 3
 
 #: The optional libraries some commands import when they run, and the extra of selfcal that brings each.
-OPTIONAL_LIBRARIES = {"cv2": ("OpenCV", "vision"), "matplotlib": ("matplotlib", "lab"), "tqdm": ("tqdm", "vision")}
+OPTIONAL_LIBRARIES = {"cv2": ("OpenCV", "vision"), "matplotlib": ("matplotlib", "report"), "tqdm": ("tqdm", "vision"),
+                      "rosbags": ("rosbags", "ros")}
 
 
 class CommandError(click.ClickException):
@@ -40,9 +41,9 @@ class _Group(click.Group):
             if error.name not in OPTIONAL_LIBRARIES:
                 raise
             library, extra = OPTIONAL_LIBRARIES[error.name]
+            alternative = " (or any OpenCV wheel >= 4.10)" if error.name == "cv2" else ""
             raise CommandError(f"'selfcal {ctx.invoked_subcommand}' needs {library}, which is not installed; "
-                               f"pip install 'selfcal[{extra}]' brings it (or any OpenCV wheel >= 4.10 for "
-                               "OpenCV)") from None
+                               f"pip install 'selfcal[{extra}]' brings it{alternative}") from None
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from selfcal.cli.options import parse_prior, pixel_noise_option, prior_options
+from selfcal.cli.options import POSITIVE, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
 from selfcal.io.pose_files import pair_images_with_poses
 from selfcal.io.session_file import write_session
@@ -17,12 +17,25 @@ NOTES_SHOWN = 20
 
 
 @click.command()
-@click.option("--images", "image_glob", required=True, metavar="GLOB",
+@click.option("--images", "image_glob", default=None, metavar="GLOB",
               help="Image files, e.g. 'data/*.png' (sorted by name, digits as numbers).")
-@click.option("--poses", "poses_source", required=True, metavar="FILE",
+@click.option("--poses", "poses_source", default=None, metavar="FILE",
               help="Robot poses (T_base_flange); for visp_yaml a glob of per-pose files.")
-@click.option("--pose-format", required=True, metavar="FORMAT",
+@click.option("--pose-format", default=None, metavar="FORMAT",
               help="rowmajor4x4 (16 numbers a line), visp_yaml, or csv:CONVENTION (a CSV with a header).")
+@click.option("--bag", type=click.Path(path_type=Path), default=None, metavar="FILE",
+              help="Instead of --images and --poses: a ROS 1 bag or a ROS 2 bag folder (sqlite3 or MCAP); the flange "
+                   "pose of each image from /tf and /tf_static at its stamp (metres).")
+@click.option("--image-topic", default=None, metavar="TOPIC", help="--bag: the sensor_msgs Image or CompressedImage topic.")
+@click.option("--base-frame", default=None, metavar="FRAME", help="--bag: the robot's base frame, e.g. base_link.")
+@click.option("--flange-frame", default=None, metavar="FRAME", help="--bag: the flange frame, e.g. tool0.")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True, metavar="N",
+              help="--bag: keep every N-th usable image.")
+@click.option("--stationary", is_flag=True, help="--bag: one image per stop of the robot (the middle of each still run).")
+@click.option("--max-speed", default="5,0.5", show_default=True, metavar="MM_S,DEG_S",
+              help="--bag: images taken while the flange moved faster are left out.")
+@click.option("--tf-tolerance", type=POSITIVE, default=0.05, show_default=True, metavar="S",
+              help="--bag: largest gap between an image's stamp and the nearest tf record of a moving link.")
 @click.option("--units", type=click.Choice(["mm", "m"]), default=None,
               help="Length unit of the poses (required unless the format defines it).")
 @click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default=None,
@@ -44,8 +57,9 @@ NOTES_SHOWN = 20
 @prior_options
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
-def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, points, mask, reference, overlays,
-            pixel_noise, prior_intrinsics, prior_mount, out):
+def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame, flange_frame, every, stationary,
+            max_speed, tf_tolerance, units, angle_unit, detector, points, mask, reference, overlays, pixel_noise,
+            prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses.
 
     \b
@@ -56,14 +70,25 @@ def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, 
           --angle-unit deg --detector circles --points auto:8 --out run.yaml
       selfcal extract --images 'room/*.png' --poses room/poses.txt --pose-format rowmajor4x4 --units m \\
           --detector features --out room.json
+      selfcal extract --bag cell.mcap --image-topic /camera/image_raw --base-frame base_link \\
+          --flange-frame tool0 --stationary --detector circles --out cell.yaml
     """
     from selfcal.vision.extract import extract as run_extract
     from selfcal.vision.extract import load_gray
     from selfcal.vision.overlays import write_overlays
 
-    images, poses, format_unit = pair_images_with_poses(image_glob, poses_source, pose_format, angle_unit=angle_unit)
+    if bag is not None:
+        images, poses, format_unit = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed,
+                                               tf_tolerance, image_glob, poses_source, pose_format, out)
+    else:
+        given = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
+                                          ("--pose-format", pose_format)) if value is None]
+        if given:
+            raise InputError(f"give {', '.join(given)} (images and a pose file), or --bag")
+        images, poses, format_unit = pair_images_with_poses(image_glob, poses_source, pose_format,
+                                                            angle_unit=angle_unit)
     if format_unit is not None and units not in (None, format_unit):
-        raise InputError(f"--units {units}: {pose_format} poses are in {format_unit}")
+        raise InputError(f"--units {units}: {pose_format or 'tf'} poses are in {format_unit}")
     length_unit = units or format_unit
     if length_unit is None:
         raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
@@ -86,3 +111,30 @@ def extract(image_glob, poses_source, pose_format, units, angle_unit, detector, 
     if overlays:
         written = write_overlays(overlays, [load_gray(p) for p in images], extraction)
         click.echo(f"overlays: {len(written)} images in {overlays}")
+
+
+def _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed, tf_tolerance, image_glob,
+              poses_source, pose_format, out):
+    """Images (written beside the session) and poses (metres) from a ROS bag."""
+    from selfcal.vision.rosbag import read_bag, write_frames
+
+    mixed = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
+                                      ("--pose-format", pose_format)) if value is not None]
+    if mixed:
+        raise InputError(f"{', '.join(mixed)}: a bag brings its own images and poses; drop {' and '.join(mixed)} or --bag")
+    missing = [name for name, value in (("--image-topic", image_topic), ("--base-frame", base_frame),
+                                        ("--flange-frame", flange_frame)) if not value]
+    if missing:
+        raise InputError(f"--bag needs {', '.join(missing)}")
+    if stationary and every != 1:
+        raise InputError("--every and --stationary choose the images in two ways; give one")
+    mm_s, deg_s = parse_numbers(max_speed, 2, "--max-speed")
+    if mm_s <= 0 or deg_s <= 0:
+        raise InputError(f"--max-speed {max_speed}: both speeds must be positive")
+    frames = read_bag(bag, image_topic, base_frame, flange_frame, every=every, stationary=stationary,
+                      tf_tolerance_s=tf_tolerance, max_speed=(mm_s / 1000.0, deg_s))
+    for note in frames.notes:
+        click.echo(f"  - {note}")
+    images = write_frames(frames, out.parent / f"{out.stem}-images")
+    click.echo(f"{len(images)} images from {bag} written to {out.parent / f'{out.stem}-images'}")
+    return images, frames.T_base_flange, "m"

@@ -10,6 +10,8 @@ import numpy as np
 
 from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
 from selfcal.errors import InputError
+from selfcal.io.pose_files import pose_csv_text
+from selfcal.io.session_file import load_session
 from selfcal.planning.plan_file import load_plan
 from selfcal.sim.scenes import FEATURES, SCENES, plan_world, scene_world
 from selfcal.sim.truth_file import write_simulation
@@ -44,12 +46,14 @@ from selfcal.sim.truth_file import write_simulation
                    "wall behind) and name the images in the session.")
 @click.option("--feature", type=click.Choice(FEATURES), default="rings", show_default=True,
               help="With --render: the sticker drawn at each point.")
+@click.option("--image-format", type=click.Choice(["png", "jpg"]), default="png", show_default=True,
+              help="With --render: PNG, or JPEG at quality 90 (a third of the size).")
 @click.option("--blur", type=NON_NEGATIVE, default=0.7, show_default=True, metavar="PX",
               help="With --render: Gaussian blur of the images.")
 @click.option("--gray-noise", type=NON_NEGATIVE, default=1.0, show_default=True, metavar="LEVELS",
               help="With --render: Gaussian noise of the images in gray levels.")
 def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
-             angle_unit, render_dir, feature, blur, gray_noise):
+             angle_unit, render_dir, feature, image_format, blur, gray_noise):
     """Write a simulated session (absolute flange poses) and its truth file; optionally render its images.
 
     \b
@@ -77,10 +81,31 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
     if render_dir is not None:
         from selfcal.sim.render import render_world
 
-        paths = render_world(world, render_dir, feature=feature, blur_px=blur, noise=gray_noise, rng=rng)
+        paths = render_world(world, render_dir, feature=feature, blur_px=blur, noise=gray_noise, rng=rng,
+                             image_format=image_format)
         images = [Path(os.path.relpath(p.resolve(), out.parent.resolve())).as_posix() for p in paths]
     write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
                      length_unit=units, pose_convention=pose_convention, angle_unit=angle_unit, seed=seed,
                      images=images, plan=plan)
     click.echo(f"wrote {out} ({len(world.names)} stations, {len(world.points_base)} points) and {truth}"
                + (f"; images in {render_dir}" if render_dir else ""))
+    if render_dir is not None:
+        poses = _write_pose_csv(out, render_dir, paths, pose_convention, angle_unit)
+        click.echo(f"wrote {poses}, the recorded flange poses by image; detect and track the points with\n"
+                   f"  selfcal extract --images '{render_dir}/*.{image_format}' --poses {poses} --pose-format csv:{pose_convention} "
+                   f"--units {units} --angle-unit {angle_unit} --detector {DETECTOR_OF_FEATURE[feature]} "
+                   f"--out extracted.yaml")
+
+
+#: The extract detector that finds each rendered sticker.
+DETECTOR_OF_FEATURE = {"rings": "circles", "circles": "circles", "crosses": "crosses"}
+
+
+def _write_pose_csv(session_path: Path, render_dir: Path, images: list[Path], convention: str, angle_unit: str) -> Path:
+    """``render_dir/poses.csv``: the session's recorded flange poses with an ``image`` column, as ``selfcal
+    extract --pose-format csv:CONVENTION`` reads them."""
+    session = load_session(session_path)
+    path = render_dir / "poses.csv"
+    path.write_text(pose_csv_text([Path(p).name for p in images], session.T_base_flange, convention,
+                                  degrees=angle_unit == "deg", name_column="image"))
+    return path

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from pathlib import Path
 
 import click
 
@@ -42,10 +43,12 @@ from selfcal.solvers.options import Loss, Method, Options, RefineOptions
               help="refined: noise of the recorded flange poses (position mm, orientation deg), put into the "
                    "weighting and the covariance; auto: it and the image noise estimated from the data; none: "
                    "the poses taken as exact.")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              metavar="DIR", help="Also write an HTML report (DIR/index.html; with several sessions DIR/<name>/).")
 @prior_options
 @tolerance_options
 def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_noise, robot_noise,
-          prior_intrinsics, prior_mount, tolerances):
+          prior_intrinsics, prior_mount, tolerances, report_dir):
     """Calibrate from one or more session files (selfcal-session/1, JSON or YAML).
 
     Exit code 0 when every calibration is good or poor, 1 when one has the verdict failed, 2 on bad input.
@@ -55,6 +58,7 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
       selfcal solve cell.yaml
       selfcal solve cell.yaml --distortion k1k2 --robot-noise 0.5,0.05 --pixel-noise 0.2
       selfcal solve a.yaml b.json --json --method linear
+      selfcal solve cell.yaml --report cell-report
     """
     _refuse_options_of_refined(click.get_current_context(), method)
     input_failed = verdict_failed = internal_failed = False
@@ -83,6 +87,12 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
             internal_failed = True
             continue
         verdict_failed |= calibration.verdict == Verdict.FAILED
+        if report_dir is not None:
+            from selfcal.cli.report import write_session_report
+
+            folder = report_dir if len(sessions) == 1 else report_dir / Path(path).stem
+            page = write_session_report(Path(path), session, calibration, folder)
+            click.echo(f"wrote {page}", err=True)
         if as_json:
             click.echo(json.dumps(result_to_dict(calibration, session=str(path))))
         else:

@@ -266,10 +266,11 @@ def project_world_points(world: World, points_base: np.ndarray) -> np.ndarray:
 
 def render_world(world: World, folder, *, feature: str = "rings", sticker_mm: float = 30.0, blur_px: float = 0.7,
                  noise: float = 1.0, supersample: int = 3, rng: np.random.Generator,
-                 cards: list[Card] | None = None) -> list:
+                 cards: list[Card] | None = None, image_format: str = "png") -> list:
     """Render every station of ``world``: by default a sticker at each point and a textured wall behind.
 
-    Writes ``<folder>/<station>.png`` (8-bit grayscale) and returns the paths, in station order.
+    Writes ``<folder>/<station>.<image_format>`` (8-bit grayscale; ``png``, or ``jpg`` at quality 90, a third
+    of the size) and returns the paths, in station order.
     """
     from pathlib import Path
 
@@ -281,7 +282,7 @@ def render_world(world: World, folder, *, feature: str = "rings", sticker_mm: fl
     paths = []
     for name, T_base_flange in zip(world.names, world.T_base_flange):
         image = renderer.render(cards, T_base_flange @ world.T_flange_camera, blur_px=blur_px, noise=noise, rng=rng)
-        path = folder / f"{name}.png"
-        cv2.imwrite(str(path), image)
+        path = folder / f"{name}.{image_format}"
+        cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, 90] if image_format == "jpg" else [])
         paths.append(path)
     return paths

@@ -1,0 +1,69 @@
+"""``selfcal report``: a calibration as a page to look at: parameters, verdict, residuals by station and point,
+overlays on the images, a 3-D sketch, and the plan's prediction beside the result.
+
+Imports matplotlib (and OpenCV for the overlays, when the session has images); nothing in the core imports it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from selfcal.report.observations import observations_of
+from selfcal.result import Calibration
+from selfcal.session import Session
+
+
+def write_report(session: Session, calibration: Calibration, folder: str | Path, *, session_dir: Path | None = None,
+                 plan: dict | None = None) -> Path:
+    """Write ``folder/index.html`` with its pictures in ``folder/figures`` and ``folder/overlays``.
+
+    Parameters
+    ----------
+    session : Session
+        The calibrated session (its images are read relative to ``session_dir``).
+    calibration : Calibration
+        Its calibration (``selfcal.calibrate``'s or a loaded result of the same session).
+    session_dir : pathlib.Path, optional
+        The session file's folder [default: the folder of ``session.source``, else the working folder].
+    plan : dict, optional
+        The session file's ``plan`` block, for the predicted standard errors.
+
+    Returns
+    -------
+    pathlib.Path
+        The page.
+    """
+    from selfcal.report import figures as plots
+    from selfcal.report.page import render_page
+
+    folder = Path(folder)
+    (folder / "figures").mkdir(parents=True, exist_ok=True)
+    if session_dir is None:
+        session_dir = Path(session.source).parent if session.source else Path(".")
+    observations = observations_of(session, calibration)
+    drawn = {}
+    expected = calibration.fit.pixel_noise_px if calibration.fit else None
+    if calibration.residuals is not None:
+        drawn["stations"] = plots.residual_bars(calibration.residuals.per_station, "RMS residual by station", expected,
+                                                folder / "figures" / "stations.png")
+        drawn["points"] = plots.residual_bars(calibration.residuals.per_point, "RMS residual by point", expected,
+                                              folder / "figures" / "points.png")
+    drawn["scatter"] = plots.residual_scatter(observations, folder / "figures" / "residuals.png")
+    drawn["scene"] = plots.scene_sketch(session, calibration, folder / "figures" / "scene.png")
+    figures = {key: path.relative_to(folder).as_posix() for key, path in drawn.items()}
+    overlays, scale, note = {}, 1.0, ""
+    if any(station.image for station in session.stations):
+        try:
+            from selfcal.report import overlays as drawing
+        except ImportError:
+            note = "The session names images, but OpenCV is not installed to draw on them (pip install 'selfcal[vision]')."
+        else:
+            written = drawing.write_overlays(session, observations, Path(session_dir), folder / "overlays")
+            overlays = {name: f"overlays/{file}" for name, file in written.items()}
+            scale = drawing.arrow_scale(observations)
+            if not written:
+                note = f"The session names images, but none could be read from {session_dir}."
+    page = folder / "index.html"
+    page.write_text(render_page(session, calibration, observations, figures, overlays, scale, plan=plan,
+                                overlay_note=note), encoding="utf-8")
+    return page

@@ -1,0 +1,72 @@
+"""The shipped examples do what README.md and examples/README.md say: the session solves, the images extract
+and solve, both within three standard errors of their truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import run_cli
+from selfcal.geometry import rotation_difference_deg
+from selfcal.io.result_file import result_from_dict
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def assert_near_truth(result: dict, truth_path: Path, k: float = 3.0) -> None:
+    truth = json.loads(truth_path.read_text())
+    calibration = result_from_dict(result)
+    std = calibration.uncertainty.std
+    for name in ("fu", "fv", "u0", "v0"):
+        assert abs(getattr(calibration.intrinsics, name) - truth["intrinsics"][name]) < k * std[name], name
+    T_truth = np.array(truth["T_flange_camera"])
+    translation = calibration.T_flange_camera[:3, 3] - T_truth[:3, 3]
+    for axis, error in zip("xyz", translation):
+        assert abs(error) < k * std[f"translation_{axis}"], axis
+    assert rotation_difference_deg(calibration.T_flange_camera[:3, :3], T_truth[:3, :3]) < k * max(
+        std[f"rotation_{a}_deg"] for a in "xyz") * np.sqrt(3)
+
+
+def test_the_example_session_solves_good():
+    code, out, err = run_cli("solve", EXAMPLES / "cell.yaml", "--json", "--pixel-noise", "0.3")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["verdict"] == "good"
+    assert_near_truth(result, EXAMPLES / "cell.truth.json")
+
+
+@pytest.mark.needs_cv2
+def test_the_example_images_extract_and_solve(tmp_path):
+    out = tmp_path / "extracted.yaml"
+    code, stdout, err = run_cli("extract", "--images", EXAMPLES / "images" / "*.jpg", "--poses",
+                                EXAMPLES / "images" / "poses.csv", "--pose-format", "csv:xyz_quat_wxyz", "--units",
+                                "mm", "--angle-unit", "deg", "--detector", "circles", "--out", out)
+    assert code == 0, err
+    assert "11 stations, 8 points" in stdout
+    code, stdout, err = run_cli("solve", out, "--json", "--pixel-noise", "0.1")
+    assert code == 0, err
+    result = json.loads(stdout)
+    assert result["verdict"] == "good"
+    assert_near_truth(result, EXAMPLES / "images" / "truth.json")
+
+
+def test_simulate_render_writes_a_pose_file_that_extract_reads(tmp_path):
+    pytest.importorskip("cv2", reason="rendering needs OpenCV")
+    folder = tmp_path / "images"
+    code, stdout, err = run_cli("simulate", "--scene", "rich", "--render", folder, "--out", tmp_path / "rich.yaml",
+                                "--pose-convention", "kuka_abc", "--units", "m")
+    assert code == 0, err
+    assert f"--poses {folder / 'poses.csv'} --pose-format csv:kuka_abc --units m --angle-unit deg" in stdout
+    command = stdout.split("selfcal ", 1)[1].split()
+    command[command.index("--out") + 1] = str(tmp_path / "extracted.yaml")
+    command = [c.strip("'") for c in command]
+    code, stdout, err = run_cli(*command)
+    assert code == 0, err
+    from selfcal.io.session_file import load_session
+
+    simulated, extracted = load_session(tmp_path / "rich.yaml"), load_session(tmp_path / "extracted.yaml")
+    order = [simulated.names.index(name) for name in extracted.names]
+    np.testing.assert_allclose(extracted.T_base_flange, simulated.T_base_flange[order], atol=1e-7)

@@ -1,0 +1,185 @@
+"""``selfcal report`` and ``solve --report``: a page that parses, whose every picture exists and loads in a real
+browser (Debian's Chromium, headless, where installed), showing the verdict, every station's residuals and
+overlays, and the plan's prediction beside the result."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import DATA_DIR, run_cli
+
+pytest.importorskip("matplotlib", reason="the report needs matplotlib (pip install 'selfcal[lab]')")
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track", "wbr"}
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+class PageChecker(HTMLParser):
+    """Nesting of every element, the pictures' sources, the text of elements by id."""
+
+    def __init__(self):
+        super().__init__()
+        self.stack, self.errors, self.images, self.text, self._id = [], [], [], {}, None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "img":
+            self.images.append(attrs.get("src"))
+            if not attrs.get("alt"):
+                self.errors.append(f"an image without alt text: {attrs.get('src')}")
+        if tag not in VOID:
+            self.stack.append(tag)
+        self._id = attrs.get("id", self._id if tag not in VOID else self._id)
+
+    def handle_endtag(self, tag):
+        if tag in VOID:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes {self.stack[-1] if self.stack else 'nothing'}")
+        else:
+            self.stack.pop()
+        self._id = None
+
+    def handle_data(self, data):
+        if self._id:
+            self.text[self._id] = self.text.get(self._id, "") + data
+
+
+def checked_page(path: Path) -> PageChecker:
+    checker = PageChecker()
+    checker.feed(path.read_text(encoding="utf-8"))
+    checker.close()
+    assert checker.errors == [] and checker.stack == [], (checker.errors, checker.stack)
+    for source in checker.images:
+        assert not source.startswith(("http:", "https:", "/")), source  # nothing from the network or elsewhere
+        assert (path.parent / source).is_file(), source
+    return checker
+
+
+@pytest.fixture(scope="module")
+def rendered_report(tmp_path_factory):
+    """The shipped example images extracted, solved, and reported in the same run."""
+    pytest.importorskip("cv2", reason="extracting the example images needs OpenCV")
+    folder = tmp_path_factory.mktemp("report")
+    session = folder / "extracted.yaml"
+    code, _, err = run_cli("extract", "--images", EXAMPLES / "images" / "*.jpg", "--poses",
+                           EXAMPLES / "images" / "poses.csv", "--pose-format", "csv:xyz_quat_wxyz", "--units", "mm",
+                           "--angle-unit", "deg", "--detector", "circles", "--out", session)
+    assert code == 0, err
+    code, _, err = run_cli("solve", session, "--pixel-noise", "0.1", "--report", folder / "page")
+    assert code == 0, err
+    return session, folder / "page" / "index.html"
+
+
+def test_the_page_parses_and_shows_every_station(rendered_report):
+    session, page = rendered_report
+    checker = checked_page(page)
+    assert checker.text["verdict"] == "good"
+    from selfcal.io.session_file import load_session
+
+    names = load_session(session).names
+    overlays = [src for src in checker.images if src.startswith("overlays/")]
+    assert len(overlays) == len(names) == 11
+    text = page.read_text()
+    for name in names:
+        assert f"station {name}, RMS" in text
+    assert "Largest residuals" in text and "Chosen automatically" in text
+
+
+def test_a_session_without_images_gets_plots_and_says_it_has_no_overlays(tmp_path):
+    code, out, err = run_cli("report", EXAMPLES / "cell.yaml", "--out", tmp_path / "cell", "--pixel-noise", "0.3")
+    assert code == 0, err
+    assert "(verdict good)" in out
+    checker = checked_page(tmp_path / "cell" / "index.html")
+    assert not any(src.startswith("overlays/") for src in checker.images)
+    assert len(checker.images) == 4 and "The session names no images." in (tmp_path / "cell" / "index.html").read_text()
+
+
+def test_a_given_result_is_reported_and_a_result_of_another_session_refused(tmp_path):
+    cell = tmp_path / "cell.yaml"
+    shutil.copy(EXAMPLES / "cell.yaml", cell)
+    code, out, _ = run_cli("solve", cell, "--json", "--pixel-noise", "0.3")
+    result = tmp_path / "cell.result.json"
+    result.write_text(out)
+    code, _, err = run_cli("report", cell, result, "--out", tmp_path / "page")
+    assert code == 0 and err == "", err
+    with cell.open("a") as handle:
+        handle.write("# edited after solving\n")
+    code, _, err = run_cli("report", cell, result, "--out", tmp_path / "page")
+    assert code == 0 and "was computed from another version of" in err
+    other = tmp_path / "paper.yaml"
+    run_cli("simulate", "--scene", "paper", "--out", other)
+    code, _, err = run_cli("report", other, result, "--out", tmp_path / "other")
+    assert code == 2 and "this result is not of" in err
+
+
+def test_a_planned_session_shows_the_prediction_beside_the_result(tmp_path):
+    plan, session = tmp_path / "plan.yaml", tmp_path / "planned.yaml"
+    code, _, err = run_cli("plan", "--intrinsics-guess", "800,600,400,280", "--image-size", "1000,1000",
+                           "--mount-guess", "xyz_rotvec:13.79,-13.10,-23.43,0.728,-80.04,-2.332", "--points-camera",
+                           "200,200,500;-200,-200,500;150,-100,450;-120,160,520", "--reference-pose",
+                           "xyz_euler_xyz:600,0,800,180,0,90", "--stations", "8", "--out", plan)
+    assert code == 0, err
+    assert run_cli("simulate", "--plan", plan, "--image-noise", "0.5", "--out", session)[0] == 0
+    code, _, err = run_cli("report", session, "--out", tmp_path / "page", "--pixel-noise", "0.5")
+    assert code == 0, err
+    text = (tmp_path / "page" / "index.html").read_text()
+    assert "Planned against achieved" in text and "<td>fu</td>" in text
+
+
+def chromium() -> str:
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found is None:
+        pytest.skip("no Chromium (apt-get install chromium): the page is checked by the HTML parser only")
+    return found
+
+
+def test_the_page_loads_every_picture_in_a_real_browser(rendered_report, tmp_path):
+    _, page = rendered_report
+    browser = chromium()
+    dom = subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+                          "--virtual-time-budget=10000", "--dump-dom", page.resolve().as_uri()],
+                         capture_output=True, text=True, timeout=120).stdout
+    checker = PageChecker()
+    checker.feed(dom)
+    assert checker.text.get("image-check", "").startswith("all 15 pictures loaded"), checker.text.get("image-check")
+    assert checker.text["verdict"] == "good"
+    shot = tmp_path / "report.png"
+    subprocess.run([browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile2'}", "--window-size=1280,1800",
+                    f"--screenshot={shot}", page.resolve().as_uri()], capture_output=True, timeout=120)
+    import cv2
+
+    image = cv2.imread(str(shot), cv2.IMREAD_GRAYSCALE)
+    assert image is not None and image.shape == (1800, 1280)
+    dark = image < 100  # text, plot lines and bars on a white page
+    assert 0.01 < dark.mean() < 0.5 and np.std(image) > 30
+
+
+@pytest.mark.needs_cv2
+def test_the_kuka3_report_shows_every_stations_residuals_and_overlay(tmp_path):
+    folder = DATA_DIR / "rwhe-kuka3"
+    if not folder.is_dir():
+        pytest.skip(f"{folder} is absent (the shared real data sets)")
+    session = tmp_path / "kuka3.json"
+    code, _, err = run_cli("extract", "--images", folder / "*.png", "--poses", folder / "RobotPosesVec.txt",
+                           "--pose-format", "rowmajor4x4", "--units", "m", "--detector", "charuco:12x9:60:DICT_5X5_1000",
+                           "--points", "0,87", "--reference", "11", "--out", session)
+    assert code == 0, err
+    code, out, err = run_cli("solve", session, "--json", "--report", tmp_path / "page")
+    assert code == 0, err
+    page = tmp_path / "page" / "index.html"
+    checker = checked_page(page)
+    assert len([s for s in checker.images if s.startswith("overlays/")]) == 29
+    text = page.read_text()
+    result = json.loads(out)
+    for station in result["residuals"]["per_station"]:
+        assert f"station {station}, RMS" in text
