@@ -8,8 +8,9 @@ import click
 
 from selfcal.cli.options import pixel_noise_option
 from selfcal.errors import InputError
-from selfcal.io.result_file import file_sha256, load_result
+from selfcal.io.result_file import file_sha256, result_from_dict
 from selfcal.io.session_file import load_session
+from selfcal.io.structured import read_structured_file
 from selfcal.planning.plan_file import load_plan
 from selfcal.result import Calibration
 from selfcal.session import Session
@@ -45,21 +46,15 @@ def report(session_path, result_path, out, pixel_noise):
     if result_path is None:
         calibration = calibrate(session, pixel_noise_px=pixel_noise)
     else:
-        calibration = load_result(result_path)
+        data = read_structured_file(result_path)
+        calibration = result_from_dict(data, source=str(result_path))
         stations = set(calibration.residuals.per_station) if calibration.residuals else set()
         if not stations <= set(session.names) or (calibration.points_base is not None
                                                   and len(calibration.points_base) != session.n_points):
             raise InputError(f"{result_path}: this result is not of {session_path} (its stations or points differ)")
-        recorded = load_result_checksum(result_path)
+        recorded = data.get("session_sha256")
         if recorded and recorded != file_sha256(session_path):
             click.echo(f"selfcal: note: {result_path} was computed from another version of {session_path} "
                        "(the checksum differs)", err=True)
     page = write_session_report(session_path, session, calibration, out)
     click.echo(f"wrote {page} (verdict {calibration.verdict})")
-
-
-def load_result_checksum(path: Path) -> str | None:
-    from selfcal.io.structured import read_structured_file
-
-    data = read_structured_file(path)
-    return data.get("session_sha256") if isinstance(data, dict) else None
