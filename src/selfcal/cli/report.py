@@ -9,7 +9,6 @@ import click
 from selfcal.cli.options import pixel_noise_option
 from selfcal.errors import InputError
 from selfcal.io.result_file import file_sha256, result_from_dict
-from selfcal.io.session_file import load_session
 from selfcal.io.structured import read_structured_file
 from selfcal.planning.plan_file import load_plan
 from selfcal.result import Calibration
@@ -17,11 +16,12 @@ from selfcal.session import Session
 from selfcal.solvers import calibrate
 
 
-def write_session_report(path: Path, session: Session, calibration: Calibration, out: Path) -> Path:
-    """The report of one session file into ``out`` (the session's plan block included)."""
+def write_session_report(path: Path, session: Session, calibration: Calibration, out: Path,
+                         plan: dict | None) -> Path:
+    """The report of the session file ``path`` into ``out``, with the file's ``plan`` block when it has one."""
     from selfcal.report import write_report
 
-    return write_report(session, calibration, out, session_dir=Path(path).parent, plan=load_plan(path).plan)
+    return write_report(session, calibration, out, session_dir=Path(path).parent, plan=plan)
 
 
 @click.command()
@@ -42,7 +42,8 @@ def report(session_path, result_path, out, pixel_noise):
       selfcal report cell.yaml cell.result.json --out cell-report
       selfcal solve cell.yaml --distortion k1k2 --report cell-report
     """
-    session = load_session(session_path)
+    planned = load_plan(session_path)  # the session, and the plan block it may carry
+    session = planned.session
     if result_path is None:
         calibration = calibrate(session, pixel_noise_px=pixel_noise)
     else:
@@ -56,5 +57,5 @@ def report(session_path, result_path, out, pixel_noise):
         if recorded and recorded != file_sha256(session_path):
             click.echo(f"selfcal: note: {result_path} was computed from another version of {session_path} "
                        "(the checksum differs)", err=True)
-    page = write_session_report(session_path, session, calibration, out)
+    page = write_session_report(session_path, session, calibration, out, planned.plan)
     click.echo(f"wrote {page} (verdict {calibration.verdict})")

@@ -11,7 +11,6 @@ import numpy as np
 from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
 from selfcal.errors import InputError
 from selfcal.io.pose_files import pose_csv_text
-from selfcal.io.session_file import load_session
 from selfcal.planning.plan_file import load_plan
 from selfcal.sim.scenes import FEATURES, SCENES, plan_world, scene_world
 from selfcal.sim.truth_file import write_simulation
@@ -84,13 +83,13 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
         paths = render_world(world, render_dir, feature=feature, blur_px=blur, noise=gray_noise, rng=rng,
                              image_format=image_format)
         images = [Path(os.path.relpath(p.resolve(), out.parent.resolve())).as_posix() for p in paths]
-    write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
+    session = write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
                      length_unit=units, pose_convention=pose_convention, angle_unit=angle_unit, seed=seed,
                      images=images, plan=plan)
     click.echo(f"wrote {out} ({len(world.names)} stations, {len(world.points_base)} points) and {truth}"
                + (f"; images in {render_dir}" if render_dir else ""))
     if render_dir is not None:
-        poses = _write_pose_csv(out, render_dir, paths, pose_convention, angle_unit)
+        poses = _write_pose_csv(session.T_base_flange, render_dir, paths, pose_convention, angle_unit)
         click.echo(f"wrote {poses}, the recorded flange poses by image; detect and track the points with\n"
                    f"  selfcal extract --images '{render_dir}/*.{image_format}' --poses {poses} --pose-format csv:{pose_convention} "
                    f"--units {units} --angle-unit {angle_unit} --detector {DETECTOR_OF_FEATURE[feature]} "
@@ -101,11 +100,11 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
 DETECTOR_OF_FEATURE = {"rings": "circles", "circles": "circles", "crosses": "crosses"}
 
 
-def _write_pose_csv(session_path: Path, render_dir: Path, images: list[Path], convention: str, angle_unit: str) -> Path:
-    """``render_dir/poses.csv``: the session's recorded flange poses with an ``image`` column, as ``selfcal
-    extract --pose-format csv:CONVENTION`` reads them."""
-    session = load_session(session_path)
+def _write_pose_csv(T_base_flange: np.ndarray, render_dir: Path, images: list[Path], convention: str,
+                    angle_unit: str) -> Path:
+    """``render_dir/poses.csv``: the recorded flange poses ``(S, 4, 4)`` (the session's length unit) with an
+    ``image`` column, as ``selfcal extract --pose-format csv:CONVENTION`` reads them."""
     path = render_dir / "poses.csv"
-    path.write_text(pose_csv_text([Path(p).name for p in images], session.T_base_flange, convention,
+    path.write_text(pose_csv_text([Path(p).name for p in images], T_base_flange, convention,
                                   degrees=angle_unit == "deg", name_column="image"))
     return path

@@ -89,9 +89,10 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
         verdict_failed |= calibration.verdict == Verdict.FAILED
         if report_dir is not None:
             from selfcal.cli.report import write_session_report
+            from selfcal.planning.plan_file import load_plan
 
             folder = report_dir if len(sessions) == 1 else report_dir / Path(path).stem
-            page = write_session_report(Path(path), session, calibration, folder)
+            page = write_session_report(Path(path), session, calibration, folder, load_plan(path).plan)
             click.echo(f"wrote {page}", err=True)
         if as_json:
             click.echo(json.dumps(result_to_dict(calibration, session=str(path))))

@@ -6,8 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.camera import Intrinsics
-from selfcal.exports.common import quaternion_xyzw
-from selfcal.geometry import invert_transform, rotation_difference_deg
+from selfcal.geometry import invert_transform, rotation_difference_deg, transform_to_pose
 from selfcal.result import Calibration
 
 _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
@@ -53,12 +52,13 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
         for name, value in calibration.distortion.as_dict().items():
             lines.append(f"  {name:<6}{value:14.6f}{_se(std, name)}")
     T = calibration.T_flange_camera
+    quaternion = transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
     lines += [
         "",
         "hand-eye: camera pose in the flange frame, T_flange_camera (p_flange = T_flange_camera @ p_camera)",
         f"  translation ({unit})       {_numbers(T[:3, 3])}",
         f"  rotation vector (deg)    {_numbers(_rotvec_deg(T))}",
-        f"  quaternion (x, y, z, w)  {_numbers(quaternion_xyzw(T), digits=6)}   (ROS's order)",
+        f"  quaternion (x, y, z, w)  {_numbers(quaternion, digits=6)}   (ROS's order)",
         f"  paper's pm = T_camera_flange translation ({unit}) {_numbers(calibration.T_camera_flange[:3, 3])}",
     ]
     if std:

@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from selfcal._version import __version__
 from selfcal.errors import InputError
+from selfcal.geometry import transform_to_pose
 from selfcal.result import Calibration, Verdict
 from selfcal.units import LENGTH_UNITS_IN_MM
 
@@ -70,8 +71,7 @@ def hand_eye(calibration: Calibration, options: ExportOptions, length_unit: str 
 
 def quaternion_xyzw(T: np.ndarray) -> list[float]:
     """The rotation of ``T`` as a unit quaternion ``x, y, z, w`` with ``w >= 0`` (ROS's order)."""
-    q = Rotation.from_matrix(T[:3, :3]).as_quat()
-    return (q if q[3] >= 0 else -q).tolist()
+    return transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
 
 
 def rpy(T: np.ndarray) -> list[float]:

@@ -23,21 +23,27 @@ def _g(value: float) -> str:
     return f"{value:.12g}"
 
 
-def ros1_command(calibration: Calibration, options: ExportOptions) -> str:
-    t, q = _pose(calibration, options)
-    return ("rosrun tf2_ros static_transform_publisher " + " ".join(map(_g, [*t, *q]))
-            + f" {options.parent_frame} {options.child_frame}")
+def _ros1_arguments(t: list[float], q: list[float], options: ExportOptions) -> str:
+    """tf2_ros' ROS 1 static_transform_publisher arguments: x y z qx qy qz qw parent child."""
+    return " ".join(map(_g, [*t, *q])) + f" {options.parent_frame} {options.child_frame}"
 
 
-def ros2_arguments(calibration: Calibration, options: ExportOptions) -> list[str]:
-    t, q = _pose(calibration, options)
+def _ros2_arguments(t: list[float], q: list[float], options: ExportOptions) -> list[str]:
+    """tf2_ros' ROS 2 static_transform_publisher arguments (--x ... --qw, --frame-id, --child-frame-id)."""
     values = dict(zip(("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw"), map(_g, [*t, *q])))
     return ["--frame-id", options.parent_frame, "--child-frame-id", options.child_frame,
             *(item for pair in values.items() for item in pair)]
 
 
-def ros2_command(calibration: Calibration, options: ExportOptions) -> str:
-    return "ros2 run tf2_ros static_transform_publisher " + " ".join(ros2_arguments(calibration, options))
+def _transform_yaml(t: list[float], q: list[float]) -> str:
+    """A geometry_msgs/Transform as YAML, at the top level: translation x y z, rotation x y z w."""
+    return ("transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
+            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+
+
+def _xml_comments(lines: list[str]) -> str:
+    """Lines as XML comments (a ``--`` may not stand inside one)."""
+    return "".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in lines)
 
 
 def camera_info(calibration: Calibration, options: ExportOptions) -> str:
@@ -60,12 +66,12 @@ def camera_info(calibration: Calibration, options: ExportOptions) -> str:
 
 def tf(calibration: Calibration, options: ExportOptions) -> str:
     t, q = _pose(calibration, options)
+    ros2 = " ".join(_ros2_arguments(t, q, options))
     return (comment_block(describe(calibration, options)
-                          + ["publish it with", "  ROS 2: " + ros2_command(calibration, options),
-                             "  ROS 1: " + ros1_command(calibration, options)])
+                          + ["publish it with", f"  ROS 2: ros2 run tf2_ros static_transform_publisher {ros2}",
+                             f"  ROS 1: rosrun tf2_ros static_transform_publisher {_ros1_arguments(t, q, options)}"])
             + f"header:\n  frame_id: {options.parent_frame}\nchild_frame_id: {options.child_frame}\n"
-            + "transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
-            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+            + _transform_yaml(t, q))
 
 
 def urdf(calibration: Calibration, options: ExportOptions) -> str:
@@ -73,8 +79,7 @@ def urdf(calibration: Calibration, options: ExportOptions) -> str:
     parent, child = options.parent_frame, options.child_frame
     notes = describe(calibration, options) + ["rpy: roll, pitch, yaw in radians about the fixed x, y, z axes; "
                                               f"add <link name=\"{child}\"/> if the robot description has none"]
-    return ("".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in notes)
-            + f'<joint name="{parent}_to_{child}" type="fixed">\n  <parent link="{parent}"/>\n'
+    return (_xml_comments(notes) + f'<joint name="{parent}_to_{child}" type="fixed">\n  <parent link="{parent}"/>\n'
             + f'  <child link="{child}"/>\n'
             + f'  <origin xyz="{" ".join(map(_g, T[:3, 3]))}" rpy="{" ".join(map(_g, rpy(T)))}"/>\n</joint>\n')
 
@@ -105,13 +110,12 @@ def easy_handeye2(calibration: Calibration, options: ExportOptions) -> str:
             + "".join(f"  {k}: '{frames[k]}'\n" for k in ("robot_base_frame", "robot_effector_frame",
                                                           "tracking_base_frame", "tracking_marker_frame"))
             + "  freehand_robot_movement: true\n  move_group_namespace: /\n  move_group: manipulator\n"
-            + "transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
-            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+            + _transform_yaml(t, q))
 
 
 def moveit(calibration: Calibration, options: ExportOptions) -> str:
     """MoveIt 2 calibration's ``camera_pose.launch.py``: a static_transform_publisher node."""
-    arguments = ros2_arguments(calibration, options)
+    arguments = _ros2_arguments(*_pose(calibration, options), options)
     listed = "".join(f"                {a!r},\n".replace("'", '"') for a in arguments)
     return (f'""" Static transform publisher of a selfcal hand-eye calibration """\n'
             f'""" EYE-IN-HAND: {options.parent_frame} -> {options.child_frame} """\n'
@@ -126,11 +130,10 @@ def moveit(calibration: Calibration, options: ExportOptions) -> str:
 def moveit1(calibration: Calibration, options: ExportOptions) -> str:
     """MoveIt 1 calibration's launch file: a tf2_ros static_transform_publisher node."""
     T = hand_eye(calibration, options)
-    t, q = _pose(calibration, options)
+    t, q = T[:3, 3].tolist(), quaternion_xyzw(T)
     notes = describe(calibration, options) + [
         "The rpy below uses the extrinsic XYZ convention (as in a URDF), radians",
         f'xyz="{" ".join(map(_g, t))}" rpy="{" ".join(map(_g, rpy(T)))}"']
-    return ("<launch>\n" + "".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in notes)
+    return ("<launch>\n" + _xml_comments(notes)
             + f'<node pkg="tf2_ros" type="static_transform_publisher" name="{options.child_frame}_broadcaster"\n'
-            + f'      args="{" ".join(map(_g, [*t, *q]))} {options.parent_frame} {options.child_frame}" />\n'
-            + "</launch>\n")
+            + f'      args="{_ros1_arguments(t, q, options)}" />\n</launch>\n')

@@ -54,11 +54,9 @@ def file_sha256(path: str | Path) -> str | None:
         return None
 
 
-def result_to_dict(calibration: Calibration, *, session: str | None = None, point_names=None) -> dict:
+def result_to_dict(calibration: Calibration, *, session: str | None = None) -> dict:
     """The ``selfcal-result/1`` object of a calibration of the session file ``session`` (default: the file
-    the calibration's session was read from). ``point_names`` overrides the calibration's point labels."""
-    if point_names is not None:
-        calibration = replace(calibration, point_names=tuple(point_names))
+    the calibration's session was read from)."""
     session = session if session is not None else calibration.session_source
     return {"format": RESULT_FORMAT, "selfcal_version": __version__, "session": session,
             "session_sha256": None if session is None else file_sha256(session), **calibration.to_dict()}
@@ -97,13 +95,13 @@ def load_result(path: str | Path) -> Calibration:
         If the file cannot be read or is not a ``selfcal-result/1`` file.
     """
     path = Path(path)
-    text = None
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        pass
-    lines = [line for line in (text or "").splitlines() if line.strip()]
-    if len(lines) > 1 and all(line.lstrip().startswith("{") and line.rstrip().endswith("}") for line in lines):
-        raise InputError(f"{path}: holds {len(lines)} results (one per session of 'selfcal solve --json'); "
-                         "write one session's result to a file of its own")
-    return result_from_dict(read_structured_file(path), source=str(path))
+        data = read_structured_file(path)
+    except InputError:
+        lines = [line for line in path.read_text(encoding="utf-8", errors="replace").splitlines() if line.strip()] \
+            if path.is_file() else []
+        if len(lines) > 1 and all(line.lstrip().startswith("{") and line.rstrip().endswith("}") for line in lines):
+            raise InputError(f"{path}: holds {len(lines)} results (one per session of 'selfcal solve --json'); "
+                             "write one session's result to a file of its own") from None
+        raise
+    return result_from_dict(data, source=str(path))

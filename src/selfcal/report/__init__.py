@@ -58,9 +58,9 @@ def write_report(session: Session, calibration: Calibration, folder: str | Path,
         except ImportError:
             note = "The session names images, but OpenCV is not installed to draw on them (pip install 'selfcal[vision]')."
         else:
-            written = drawing.write_overlays(session, observations, Path(session_dir), folder / "overlays")
-            overlays = {name: f"overlays/{file}" for name, file in written.items()}
             scale = drawing.arrow_scale(observations)
+            written = drawing.write_overlays(session, observations, Path(session_dir), folder / "overlays", scale)
+            overlays = {name: f"overlays/{file}" for name, file in written.items()}
             if not written:
                 note = f"The session names images, but none could be read from {session_dir}."
     page = folder / "index.html"

@@ -67,15 +67,15 @@ def scene_sketch(session: Session, calibration: Calibration, path: Path) -> Path
     points, in the base frame; and the camera frame on the flange at the reference, larger."""
     T_base_flange = session.T_base_flange
     T_base_camera = T_base_flange @ calibration.T_flange_camera
-    flange = T_base_flange[:, :3, 3]
+    flange, cameras = T_base_flange[:, :3, 3], T_base_camera[:, :3, 3]
     points = calibration.points_base if calibration.points_base is not None else np.zeros((0, 3))
     points = points[np.all(np.isfinite(points), axis=1)]
-    extent = np.ptp(np.vstack([flange, T_base_camera[:, :3, 3], points]), axis=0).max() or 1.0
+    everything = np.vstack([flange, cameras, points])
+    extent = np.ptp(everything, axis=0).max() or 1.0
     figure = plt.figure(figsize=(6.4, 5.2))
     axes = figure.add_subplot(projection="3d")
     for T in T_base_flange:
         _axes_lines(axes, T, 0.05 * extent, 1.0)
-    cameras = T_base_camera[:, :3, 3]
     axes.scatter(*cameras.T, color="k", s=10, label="camera at each station")
     for T in T_base_camera:
         axes.plot(*np.column_stack([T[:3, 3], T[:3, 3] + 0.12 * extent * T[:3, 2]]), color="0.4", linewidth=0.8)
@@ -86,7 +86,6 @@ def scene_sketch(session: Session, calibration: Calibration, path: Path) -> Path
     _axes_lines(axes, T_base_camera[reference], 0.12 * extent, 2.5)
     axes.plot(*np.column_stack([flange[reference], cameras[reference]]), color="k", linewidth=2,
               label="flange to camera (hand-eye)")
-    everything = np.vstack([flange, cameras, points])
     centre, half = (everything.max(axis=0) + everything.min(axis=0)) / 2, extent / 2
     axes.set_xlim(centre[0] - half, centre[0] + half)
     axes.set_ylim(centre[1] - half, centre[1] + half)

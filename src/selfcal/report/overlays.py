@@ -22,11 +22,11 @@ def arrow_scale(observations: Observations) -> float:
     return max(1.0, LONGEST_ARROW_PX / largest) if largest > 0 else 1.0
 
 
-def write_overlays(session: Session, observations: Observations, session_dir: Path, folder: Path) -> dict[str, str]:
-    """One JPEG per station whose image can be read, into ``folder``; returns ``{station: file name}`` and
-    leaves out stations without a readable image."""
+def write_overlays(session: Session, observations: Observations, session_dir: Path, folder: Path,
+                   scale: float) -> dict[str, str]:
+    """One JPEG per station whose image can be read, into ``folder``, residuals drawn ``scale`` times
+    (:func:`arrow_scale`); returns ``{station: file name}`` and leaves out stations without a readable image."""
     folder.mkdir(parents=True, exist_ok=True)
-    scale = arrow_scale(observations)
     written = {}
     for s, station in enumerate(session.stations):
         if station.image is None:

@@ -7,6 +7,7 @@ import html
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from selfcal.geometry import transform_to_pose
 from selfcal.report.observations import Observations
 from selfcal.result import Calibration, Verdict
 from selfcal.session import Session
@@ -66,8 +67,7 @@ def _parameters(calibration: Calibration, unit: str) -> str:
     for axis, value in zip("xyz", rotvec):
         rows.append([f"hand-eye rotation vector {axis}", _g(value, 7), _g(std.get(f"rotation_{axis}_deg"), 3)
                      + " (about the camera's " + axis + ")", "deg"])
-    q = Rotation.from_matrix(T[:3, :3]).as_quat()
-    q = q if q[3] >= 0 else -q
+    q = transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
     return (_table(["parameter", "value", "standard error", "unit"], rows)
             + f"<p>T_flange_camera (p_flange = T p_camera): quaternion x y z w = {', '.join(f'{v:.6f}' for v in q)}; "
               "the camera frame is the optical frame (z forward, x right, y down).</p>")
