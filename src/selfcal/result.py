@@ -15,9 +15,15 @@ import numpy as np
 from selfcal.camera import Distortion, Intrinsics
 from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.plain import array, finite, matrix_to_list, number
+from selfcal.session import Setup
 
 if TYPE_CHECKING:
     from selfcal.session import Session
+
+
+class SetupError(AttributeError):
+    """A transform or point set asked of a calibration of the other set-up (``T_flange_camera`` of an
+    eye-to-hand calibration)."""
 
 
 class Verdict(StrEnum):
@@ -373,9 +379,10 @@ class Calibration:
     method : str
         The method that produced it.
     intrinsics : Intrinsics
-    T_flange_camera : numpy.ndarray, shape (4, 4)
-        Camera pose in the flange frame (``p_flange = T_flange_camera @ p_camera``), translation in
-        ``length_unit``.
+    T_mount_camera : numpy.ndarray, shape (4, 4)
+        Camera pose in the frame it is mounted in, translation in ``length_unit``: ``T_flange_camera``
+        (``p_flange = T_flange_camera @ p_camera``) for an eye-in-hand session, ``T_base_camera`` for an
+        eye-to-hand one. Read it by its name through :attr:`T_flange_camera` or :attr:`T_base_camera`.
     length_unit : str
     reference : str
         The reference station.
@@ -391,8 +398,9 @@ class Calibration:
         Reprojection residuals.
     downweighted : tuple of Downweighted
         Observations a robust loss down-weighted, largest first.
-    points_base : numpy.ndarray or None, shape (N, 3)
-        Estimated scene points in the base frame (NaN for points the method could not place).
+    points_scene : numpy.ndarray or None, shape (N, 3)
+        Estimated points in the frame they are fixed in (NaN for points the method could not place): the
+        base frame for eye-in-hand (:attr:`points_base`), the flange frame for eye-to-hand (:attr:`points_flange`).
     fit : FitReport or None
         Facts about the refinement (method ``refined``).
     verdict : Verdict or None
@@ -401,14 +409,16 @@ class Calibration:
     image_size : tuple of int or None
         ``(width, height)`` in pixels of the session's images (filled in by ``calibrate``).
     point_names : tuple of str
-        The session's point labels, in the order of ``points_base``.
+        The session's point labels, in the order of ``points_scene``.
     session_source : str or None
         The file of the session, when it came from one.
+    setup : Setup
+        ``eye-in-hand`` or ``eye-to-hand`` (the camera fixed in the cell, the points on the gripper).
     """
 
     method: str
     intrinsics: Intrinsics
-    T_flange_camera: np.ndarray
+    T_mount_camera: np.ndarray
     length_unit: str
     reference: str
     motion_groups: dict[str, tuple[str, ...]]
@@ -417,13 +427,14 @@ class Calibration:
     uncertainty: Uncertainty | None = None
     residuals: Residuals | None = None
     downweighted: tuple[Downweighted, ...] = ()
-    points_base: np.ndarray | None = None
+    points_scene: np.ndarray | None = None
     fit: FitReport | None = None
     verdict: Verdict | None = None
     verdict_reasons: tuple[str, ...] = ()
     image_size: tuple[int, int] | None = None
     point_names: tuple[str, ...] = ()
     session_source: str | None = None
+    setup: Setup = Setup.EYE_IN_HAND
 
     @property
     def K(self) -> np.ndarray:
@@ -431,35 +442,84 @@ class Calibration:
         return self.intrinsics.K
 
     @property
+    def mount_frame(self) -> str:
+        """The frame the camera is fixed in: ``flange`` (eye-in-hand) or ``base`` (eye-to-hand)."""
+        return "base" if self.setup == Setup.EYE_TO_HAND else "flange"
+
+    @property
+    def points_frame(self) -> str:
+        """The frame the points are fixed in: ``base`` (eye-in-hand) or ``flange`` (eye-to-hand)."""
+        return "flange" if self.setup == Setup.EYE_TO_HAND else "base"
+
+    def _for(self, setup: Setup, name: str, value):
+        if self.setup != setup:
+            other = {"T_flange_camera": "T_base_camera", "T_camera_flange": "T_camera_base",
+                     "points_base": "points_flange"}
+            other.update({v: k for k, v in other.items()})
+            raise SetupError(f"an {self.setup} calibration has no {name}; read {other[name]} (or T_mount_camera, "
+                             "points_scene, which hold either)")
+        return value
+
+    @property
+    def T_flange_camera(self) -> np.ndarray:
+        """Camera pose in the flange frame, ``p_flange = T_flange_camera @ p_camera`` (eye-in-hand only)."""
+        return self._for(Setup.EYE_IN_HAND, "T_flange_camera", self.T_mount_camera)
+
+    @property
     def T_camera_flange(self) -> np.ndarray:
-        """The paper's ``(Rm, pm)``: ``X_camera = Rm X_flange + pm``."""
+        """The paper's ``(Rm, pm)``: ``X_camera = Rm X_flange + pm`` (eye-in-hand only)."""
         return invert_transform(self.T_flange_camera)
+
+    @property
+    def T_base_camera(self) -> np.ndarray:
+        """Camera pose in the robot base frame, ``p_base = T_base_camera @ p_camera`` (eye-to-hand only)."""
+        return self._for(Setup.EYE_TO_HAND, "T_base_camera", self.T_mount_camera)
+
+    @property
+    def T_camera_base(self) -> np.ndarray:
+        """The inverse of :attr:`T_base_camera` (eye-to-hand only)."""
+        return invert_transform(self.T_base_camera)
+
+    @property
+    def points_base(self) -> np.ndarray | None:
+        """The scene points in the base frame, ``(N, 3)`` (eye-in-hand only)."""
+        return self._for(Setup.EYE_IN_HAND, "points_base", self.points_scene)
+
+    @property
+    def points_flange(self) -> np.ndarray | None:
+        """The points on the gripper in the flange frame, ``(N, 3)`` (eye-to-hand only)."""
+        return self._for(Setup.EYE_TO_HAND, "points_flange", self.points_scene)
 
     def to_opencv(self) -> OpenCVCalibration:
         """The calibration as OpenCV's functions take it (``cv2.undistortPoints``, ``cv2.projectPoints``, the
-        output of ``cv2.calibrateHandEye``); translation in ``length_unit``."""
+        output of ``cv2.calibrateHandEye``: ``R/t_cam2gripper`` eye-in-hand, ``R/t_cam2base`` eye-to-hand);
+        translation in ``length_unit``."""
+        R, t = self.T_mount_camera[:3, :3].copy(), self.T_mount_camera[:3, 3:].copy()
+        hand_eye = ({"R_cam2base": R, "t_cam2base": t} if self.setup == Setup.EYE_TO_HAND
+                    else {"R_cam2gripper": R, "t_cam2gripper": t})
         return OpenCVCalibration(camera_matrix=self.K, dist_coeffs=np.append(self.distortion.vector, 0.0),
-                                 image_size=self.image_size, R_cam2gripper=self.T_flange_camera[:3, :3].copy(),
-                                 t_cam2gripper=self.T_flange_camera[:3, 3:].copy())
+                                 image_size=self.image_size, **hand_eye)
 
     def to_dict(self) -> dict:
         """The calibration as plain JSON values: the body of a ``selfcal-result/1`` file
         (:mod:`selfcal.io.result_file` adds the file's header). NaN is written ``null``."""
         uncertainty = self.uncertainty
         points = {}
-        if self.points_base is not None:
-            names = self.point_names or [str(k) for k in range(len(self.points_base))]
-            points = {name: p.tolist() for name, p in zip(names, self.points_base) if np.all(np.isfinite(p))}
-        pose = transform_to_pose(self.T_flange_camera, "xyz_quat_xyzw", degrees=True)
+        if self.points_scene is not None:
+            names = self.point_names or [str(k) for k in range(len(self.points_scene))]
+            points = {name: p.tolist() for name, p in zip(names, self.points_scene) if np.all(np.isfinite(p))}
+        pose = transform_to_pose(self.T_mount_camera, "xyz_quat_xyzw", degrees=True)
+        mount = self.mount_frame
         return finite({
             "method": self.method,
+            "setup": str(self.setup),
             "units": {"length": self.length_unit, "angle": "deg"},
             "image_size": None if self.image_size is None else [int(v) for v in self.image_size],
             "intrinsics": self.intrinsics.as_dict(),
             "K": matrix_to_list(self.K),
-            "T_flange_camera": matrix_to_list(self.T_flange_camera),
-            "T_camera_flange": matrix_to_list(self.T_camera_flange),
-            "T_flange_camera_xyz_quat_xyzw": {"translation": pose[:3], "quaternion_xyzw": pose[3:]},
+            f"T_{mount}_camera": matrix_to_list(self.T_mount_camera),
+            f"T_camera_{mount}": matrix_to_list(invert_transform(self.T_mount_camera)),
+            f"T_{mount}_camera_xyz_quat_xyzw": {"translation": pose[:3], "quaternion_xyzw": pose[3:]},
             "stations": {"reference": self.reference,
                          **{group: list(names) for group, names in self.motion_groups.items()}},
             "distortion": {"model": str(self.distortion.model),
@@ -472,7 +532,7 @@ class Calibration:
             "verdict_reasons": list(self.verdict_reasons),
             "downweighted": [d.as_dict() for d in self.downweighted],
             "point_names": list(self.point_names),
-            "points_base": points,
+            f"points_{self.points_frame}": points,
             "fit": {} if self.fit is None else self.fit.as_dict(),
             "warnings": [w.message for w in self.warnings],
             "warning_kinds": [str(w.kind) for w in self.warnings],
@@ -486,18 +546,20 @@ class Calibration:
         reference = stations.pop("reference")
         kinds = data.get("warning_kinds") or [None] * len(data.get("warnings", ()))
         point_names = tuple(data.get("point_names") or ())
-        points = data.get("points_base") or {}
-        points_base = None
+        setup = Setup(data.get("setup", Setup.EYE_IN_HAND))
+        mount, points_frame = ("base", "flange") if setup == Setup.EYE_TO_HAND else ("flange", "base")
+        points = data.get(f"points_{points_frame}") or {}
+        points_scene = None
         if points:
             names = point_names or tuple(points)
-            points_base = np.array([points.get(name, [np.nan] * 3) for name in names], dtype=float)
+            points_scene = np.array([points.get(name, [np.nan] * 3) for name in names], dtype=float)
         covariance = data.get("covariance")
         if covariance is not None and "condition" not in covariance:
             covariance = {**covariance, "condition": None}
         distortion = data.get("distortion") or {}
         return cls(
             method=data["method"], intrinsics=Intrinsics(**{k: number(v) for k, v in data["intrinsics"].items()}),
-            T_flange_camera=array(data["T_flange_camera"]), length_unit=data["units"]["length"], reference=reference,
+            T_mount_camera=array(data[f"T_{mount}_camera"]), length_unit=data["units"]["length"], reference=reference,
             motion_groups={group: tuple(names) for group, names in stations.items()},
             warnings=tuple(CalibrationWarning(WarningKind(kind) if kind else WarningKind.UNKNOWN, message)
                            for kind, message in zip(kinds, data.get("warnings", ()))),
@@ -506,11 +568,11 @@ class Calibration:
             uncertainty=None if covariance is None else Uncertainty.from_dict(covariance),
             residuals=None if data.get("residuals") is None else Residuals.from_dict(data["residuals"]),
             downweighted=tuple(Downweighted.from_dict(d) for d in data.get("downweighted", ())),
-            points_base=points_base, fit=FitReport.from_dict(data["fit"]) if data.get("fit") else None,
+            points_scene=points_scene, fit=FitReport.from_dict(data["fit"]) if data.get("fit") else None,
             verdict=None if data.get("verdict") is None else Verdict(data["verdict"]),
             verdict_reasons=tuple(data.get("verdict_reasons", ())),
             image_size=None if data.get("image_size") is None else tuple(int(v) for v in data["image_size"]),
-            point_names=point_names)
+            point_names=point_names, setup=setup)
 
 
 @dataclass(frozen=True)
@@ -524,14 +586,19 @@ class OpenCVCalibration:
         ``k1, k2, p1, p2, k3`` (``k3`` is 0: selfcal does not estimate it).
     image_size : tuple of int or None
         ``(width, height)``.
-    R_cam2gripper : numpy.ndarray, shape (3, 3)
-        The rotation of ``T_flange_camera`` (``cv2.calibrateHandEye``'s output names).
-    t_cam2gripper : numpy.ndarray, shape (3, 1)
-        The camera origin in the flange frame, in the calibration's length unit.
+    R_cam2gripper : numpy.ndarray or None, shape (3, 3)
+        Eye-in-hand: the rotation of ``T_flange_camera`` (``cv2.calibrateHandEye``'s output names).
+    t_cam2gripper : numpy.ndarray or None, shape (3, 1)
+        Eye-in-hand: the camera origin in the flange frame, in the calibration's length unit.
+    R_cam2base, t_cam2base : numpy.ndarray or None
+        Eye-to-hand: ``T_base_camera``'s rotation and translation, what ``cv2.calibrateHandEye`` returns when given
+        the inverted gripper poses (``R_base2gripper``, ``t_base2gripper``), as OpenCV's documentation says.
     """
 
     camera_matrix: np.ndarray
     dist_coeffs: np.ndarray
     image_size: tuple[int, int] | None
-    R_cam2gripper: np.ndarray
-    t_cam2gripper: np.ndarray
+    R_cam2gripper: np.ndarray | None = None
+    t_cam2gripper: np.ndarray | None = None
+    R_cam2base: np.ndarray | None = None
+    t_cam2base: np.ndarray | None = None

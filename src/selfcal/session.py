@@ -5,13 +5,35 @@ This module is the in-memory model only; reading and writing files is :mod:`self
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from selfcal._compat import StrEnum
 from selfcal.errors import InputError
-from selfcal.geometry import MATRIX_ORTHONORMALITY_TOLERANCE
+from selfcal.geometry import MATRIX_ORTHONORMALITY_TOLERANCE, invert_transform
 from selfcal.units import LENGTH_UNITS_IN_MM
+
+
+class Setup(StrEnum):
+    """Where the camera is mounted.
+
+    ``eye-in-hand``: on the flange, the scene points fixed in the cell; the unknowns are ``T_flange_camera`` and
+    the points in the base frame. ``eye-to-hand``: fixed in the cell, the points on the gripper (moving with the
+    flange); the unknowns are ``T_base_camera`` and the points in the flange frame. An eye-to-hand session is
+    solved as the eye-in-hand session of its inverted poses (:meth:`Session.mirrored`, docs/conventions.md).
+    """
+
+    EYE_IN_HAND = "eye-in-hand"
+    EYE_TO_HAND = "eye-to-hand"
+
+    @classmethod
+    def parse(cls, value: object, where: str = "setup") -> Setup:
+        try:
+            return cls(value)
+        except ValueError:
+            raise InputError(f"{where} is {value!r}; use eye-in-hand (the camera on the flange) or eye-to-hand "
+                             "(the camera fixed in the cell, the points on the gripper)") from None
 
 
 @dataclass(frozen=True)
@@ -60,6 +82,11 @@ class Session:
         A label for each point (``"0"``, ``"1"``, ... unless the file names them).
     source : str or None
         The file the session was read from, for messages.
+    setup : Setup
+        Where the camera is mounted (eye-in-hand unless the file says ``setup: eye-to-hand``).
+    poses_inverted : bool
+        The poses are the inverses of the recorded ones (a session made by :meth:`mirrored`): the robot's noise
+        is then modelled on the recorded poses (``selfcal.solvers.model.ModelSpec.inverted_poses``).
     """
 
     stations: tuple[Station, ...]
@@ -68,6 +95,8 @@ class Session:
     image_size: tuple[int, int]
     point_names: tuple[str, ...] = field(default=())
     source: str | None = None
+    setup: Setup = Setup.EYE_IN_HAND
+    poses_inverted: bool = False
 
     def __post_init__(self):
         if not self.point_names:
@@ -102,7 +131,7 @@ class Session:
     def from_arrays(cls, T_base_flange: np.ndarray, points_px: np.ndarray, *, length_unit: str,
                     image_size: tuple[int, int], names: list[str] | None = None, reference: str | None = None,
                     point_names: tuple[str, ...] = (), images: list[str] | None = None,
-                    source: str | None = None) -> Session:
+                    source: str | None = None, setup: Setup | str = Setup.EYE_IN_HAND) -> Session:
         """A session from stacked poses and points.
 
         Parameters
@@ -122,6 +151,8 @@ class Session:
         images : list of str, optional
             Image file of each station.
         source : str, optional
+        setup : Setup or str
+            ``eye-in-hand`` (default) or ``eye-to-hand``.
 
         Raises
         ------
@@ -168,11 +199,24 @@ class Session:
             raise fail(f"point_names must be {points_px.shape[1]} unique labels, one per point")
         stations = tuple(Station(name, T_base_flange[i].copy(), points_px[i].copy(), images[i])
                          for i, name in enumerate(names))
-        return cls(stations, reference, length_unit, (int(size[0]), int(size[1])), point_names, source)
+        setup = Setup.parse(setup, f"{label}: setup")
+        return cls(stations, reference, length_unit, (int(size[0]), int(size[1])), point_names, source, setup)
 
     def label(self) -> str:
         """How messages name this session."""
         return self.source or "<session>"
+
+    def mirrored(self) -> Session:
+        """The eye-in-hand session an eye-to-hand one is solved as: every pose inverted.
+
+        The camera sees ``T_camera_base @ T_base_flange_j @ p_flange``; with ``T'_j = inv(T_base_flange_j)`` that
+        is ``inv(T'_j @ T_base_camera) @ p_flange``, the eye-in-hand equation with ``T_base_camera`` in the place
+        of ``T_flange_camera`` and the points in the flange frame in the place of the base frame. Mirroring twice
+        gives the session back.
+        """
+        setup = Setup.EYE_IN_HAND if self.setup == Setup.EYE_TO_HAND else Setup.EYE_TO_HAND
+        stations = tuple(replace(s, T_base_flange=invert_transform(s.T_base_flange)) for s in self.stations)
+        return replace(self, stations=stations, setup=setup, poses_inverted=not self.poses_inverted)
 
 
 def _check_rigid(T: np.ndarray, names: list[str], fail) -> None:

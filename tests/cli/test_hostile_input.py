@@ -162,6 +162,6 @@ def test_scene_points_kilometres_away_fail_the_verdict_with_a_unit_hint():
 
     calibration = calibrate(paper_world().to_session(), "linear")
     assert judge(calibration, pixel_noise_px=0.5)[0] == "good"
-    far = dataclasses.replace(calibration, points_base=calibration.points_base * 1e4)
+    far = dataclasses.replace(calibration, points_scene=calibration.points_base * 1e4)
     verdict, reasons = judge(far, pixel_noise_px=0.5)
     assert verdict == "failed" and any("km from the robot's base" in r and "units.length" in r for r in reasons)

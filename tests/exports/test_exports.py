@@ -40,7 +40,7 @@ def make_calibration(**changes) -> Calibration:
              "translation_x", "translation_y", "translation_z")
     calibration = Calibration(
         method="refined", intrinsics=Intrinsics(812.5, 809.25, 0.0, 331.75, 244.5),
-        T_flange_camera=make_transform(rotation, [31.5, -12.25, 87.0]), length_unit="mm", reference="s0",
+        T_mount_camera=make_transform(rotation, [31.5, -12.25, 87.0]), length_unit="mm", reference="s0",
         motion_groups={"translations": ("t1", "t2", "t3"), "rotations": (), "general": ("g1", "g2"), "repeats": ()},
         distortion=Distortion(DistortionModel.K1K2, k1=-0.21, k2=0.083),
         uncertainty=Uncertainty(names, np.diag(np.linspace(0.1, 1.2, len(names))) ** 2, 10.0),

@@ -3,6 +3,8 @@ against a Fisher information computed by finite differences of the simulator's o
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -20,7 +22,8 @@ from selfcal.solvers.uncertainty import cramer_rao_bound
     ModelSpec(),
     ModelSpec(skew=True, distortion="k1"),
     ModelSpec(skew=True, distortion="k1k2p1p2", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01))),
-], ids=["plain", "skew-k1", "full-with-robot-noise"])
+    ModelSpec(distortion="k1", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01)), inverted_poses=True),
+], ids=["plain", "skew-k1", "full-with-robot-noise", "inverted-poses-with-robot-noise"])
 def test_analytic_jacobian_matches_finite_differences(spec):
     rng = np.random.default_rng(4)
     world = random_world(rng, n_points=5, n_general=3, depth_spread=0.3)
@@ -85,3 +88,21 @@ def test_singular_geometry_gives_an_undetermined_bound():
     bound = cramer_rao_bound(world.K, world.T_flange_camera, world.points_base, poses, pixel_noise_px=1.0)
     assert not np.isfinite(bound.condition)
     assert np.all(np.isnan(bound.covariance))
+
+
+def test_inverted_poses_without_corrections_are_the_same_model():
+    """``inverted_poses`` changes only how the pose corrections are parametrised (on the recorded poses, the
+    inverses of the given ones): at zero corrections the model is the same."""
+    rng = np.random.default_rng(7)
+    world = random_world(rng, n_points=4, n_general=3)
+    session = world.to_session()
+    observations = Observations.from_points(session.points_px, session.T_base_flange)
+    spec = ModelSpec(robot_noise=(0.05, np.radians(0.01)))
+    x = None
+    for inverted in (False, True):
+        model = ReprojectionModel(replace(spec, inverted_poses=inverted), observations, world.T_flange_camera[:3, :3])
+        values = model.pack(world.K, Distortion(), world.T_flange_camera, world.points_base, np.zeros((len(session.stations), 6)))
+        residuals = model.residuals(values)
+        if x is None:
+            x = residuals
+    np.testing.assert_allclose(residuals, x, atol=1e-9)

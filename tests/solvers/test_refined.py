@@ -109,7 +109,7 @@ def test_prior_start_without_translations():
     T = world.T_flange_camera.copy()
     T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec([2.0, -3.0, 1.5], degrees=True).as_matrix()
     T[:3, 3] += [8.0, -5.0, 6.0]
-    calibration = solve("refined", session, prior=Prior(K=K, T_flange_camera=T))
+    calibration = solve("refined", session, prior=Prior(K=K, T_mount_camera=T))
     assert_exact(calibration, world)
     assert calibration.motion_groups["general"] == tuple(world.names[1:])
     assert calibration.fit.start == {"kind": "prior"}

@@ -49,6 +49,9 @@ NOTES_SHOWN = 20
 @click.option("--mask", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
               help="features: regions to leave out, an image (black = excluded) or a .json/.yaml file "
                    "{exclude_px: [[[u, v], ...], ...]}.")
+@click.option("--setup", type=click.Choice(["eye-in-hand", "eye-to-hand"]), default="eye-in-hand", show_default=True,
+              help="eye-to-hand: the camera is fixed and the points are on the gripper (the session says so; the "
+                   "static background is left out of circles and crosses; --prior-mount is T_base_camera).")
 @click.option("--reference", default=None, metavar="NAME",
               help="Reference image [default: the one whose orientation the most images share].")
 @click.option("--overlays", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -58,7 +61,7 @@ NOTES_SHOWN = 20
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
 def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame, flange_frame, every, stationary,
-            max_speed, tf_tolerance, units, angle_unit, detector, points, mask, reference, overlays, pixel_noise,
+            max_speed, tf_tolerance, units, angle_unit, detector, points, mask, setup, reference, overlays, pixel_noise,
             prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses.
 
@@ -95,7 +98,7 @@ def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame,
     prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
     extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
                              reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior,
-                             mask=mask)
+                             mask=mask, setup=setup)
     write_session(extraction.session, out)
     session = extraction.session
     seen = np.all(np.isfinite(session.points_px), axis=2)

@@ -44,13 +44,16 @@ def parse_prior_intrinsics(text: str, option: str = "--prior-intrinsics") -> np.
 def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str = "deg", *,
                       result_file: bool = True) -> np.ndarray:
     """A transform from ``CONVENTION:values`` (lengths in ``length_unit``), or, with ``result_file``, from a
-    selfcal-result/1 file's ``T_flange_camera`` converted to ``length_unit``."""
+    selfcal-result/1 file's ``T_flange_camera`` (``T_base_camera`` for eye-to-hand) converted to ``length_unit``."""
     path = Path(text)
     if result_file and path.is_file():
         data = read_structured_file(path)
         if not isinstance(data, dict) or data.get("format") != "selfcal-result/1":
             raise InputError(f"{option}: {path} is not a selfcal-result/1 file")
-        T = np.asarray(data["T_flange_camera"], dtype=float)
+        mount = "T_base_camera" if data.get("setup") == "eye-to-hand" else "T_flange_camera"
+        if mount not in data:
+            raise InputError(f"{option}: {path} holds no {mount}")
+        T = np.asarray(data[mount], dtype=float)
         unit = data.get("units", {}).get("length")
         if unit not in LENGTH_UNITS_IN_MM:
             raise InputError(f"{option}: {path} names no length unit")
@@ -67,7 +70,8 @@ def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str 
 
 
 def parse_prior_mount(text: str, length_unit: str, angle_unit: str = "deg") -> np.ndarray:
-    """A ``T_flange_camera`` from ``CONVENTION:values`` or a result file, in ``length_unit``."""
+    """A ``T_flange_camera`` (``T_base_camera`` for an eye-to-hand session) from ``CONVENTION:values`` or a result
+    file, in ``length_unit``."""
     return parse_pose_option(text, "--prior-mount", length_unit, angle_unit)
 
 
@@ -79,7 +83,7 @@ def parse_prior(length_unit: str, intrinsics: str | None, mount: str | None,
     if intrinsics is None or mount is None:
         raise InputError("give both --prior-intrinsics and --prior-mount to start from a prior")
     return Prior(K=parse_prior_intrinsics(intrinsics),
-                 T_flange_camera=parse_prior_mount(mount, length_unit, angle_unit))
+                 T_mount_camera=parse_prior_mount(mount, length_unit, angle_unit))
 
 
 class FiniteFloat(click.ParamType):

@@ -12,14 +12,19 @@ from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
 from selfcal.errors import InputError
 from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.plan_file import load_plan
+from selfcal.session import Setup
+from selfcal.sim.fixed_camera import gripper_world
 from selfcal.sim.scenes import FEATURES, SCENES, plan_world, scene_world
 from selfcal.sim.truth_file import write_simulation
 
 
 @click.command()
-@click.option("--scene", type=click.Choice(SCENES), default="paper", show_default=True,
-              help="paper: Sun et al. 2017, Section IV and Table II; rich: 8 points, 6 translations and 4 "
-                   "general motions that keep the points in view.")
+@click.option("--scene", type=click.Choice(SCENES), default=None,
+              help="paper (the default): Sun et al. 2017, Section IV and Table II; rich: 8 points, 6 translations "
+                   "and 4 general motions that keep the points in view.")
+@click.option("--setup", type=click.Choice([str(s) for s in Setup]), default=str(Setup.EYE_IN_HAND), show_default=True,
+              help="eye-to-hand: a camera fixed in the cell and 8 marks on the gripper (8 translations, 3 rotations "
+                   "of the flange, 9 turns; the session says setup: eye-to-hand).")
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False), default=None,
               help="Simulate a plan file of 'selfcal plan' instead of a scene: its guesses as the truth, its poses "
                    "as the stations (the plan block is kept in the session).")
@@ -51,7 +56,7 @@ from selfcal.sim.truth_file import write_simulation
               help="With --render: Gaussian blur of the images.")
 @click.option("--gray-noise", type=NON_NEGATIVE, default=1.0, show_default=True, metavar="LEVELS",
               help="With --render: Gaussian noise of the images in gray levels.")
-def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
+def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, seed, out, truth, units, pose_convention,
              angle_unit, render_dir, feature, image_format, blur, gray_noise):
     """Write a simulated session (absolute flange poses) and its truth file; optionally render its images.
 
@@ -60,11 +65,12 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
       selfcal simulate --scene paper --image-noise 0.5 --seed 1 --out paper.yaml
       selfcal simulate --scene rich --render images/ --feature rings --out rich.yaml
       selfcal simulate --plan plan.yaml --image-noise 0.5 --out planned.yaml
+      selfcal simulate --setup eye-to-hand --image-noise 0.3 --render gripper/ --out gripper.yaml
     """
     plan = None
     if plan_path is not None:
         ctx = click.get_current_context()
-        given = [f"--{n.replace('_', '-')}" for n in ("scene", "depth_offset")
+        given = [f"--{n.replace('_', '-')}" for n in ("scene", "setup", "depth_offset")
                  if ctx.get_parameter_source(n) not in (None, click.core.ParameterSource.DEFAULT)]
         if given:
             raise InputError(f"{', '.join(given)}: a plan brings its own scene; drop {' and '.join(given)} or --plan")
@@ -72,8 +78,13 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
         world, plan = plan_world(planned), planned.plan
         units = units if ctx.get_parameter_source("units") not in (None, click.core.ParameterSource.DEFAULT) \
             else planned.session.length_unit
+    elif setup == Setup.EYE_TO_HAND:
+        if scene is not None or depth_offset:
+            raise InputError("--setup eye-to-hand simulates its own scene (a fixed camera, marks on the gripper); "
+                             "drop --scene and --depth-offset")
+        world = gripper_world()
     else:
-        world = scene_world(scene, depth_offset_mm=depth_offset)
+        world = scene_world(scene or "paper", depth_offset_mm=depth_offset)
     truth = truth or out.with_suffix(".truth.json")
     rng = np.random.default_rng(seed)
     images = None
@@ -86,14 +97,14 @@ def simulate(scene, plan_path, image_noise, motion_noise, depth_offset, seed, ou
     session = write_simulation(world, out, truth, rng=rng, image_noise_px=image_noise, motion_noise_mm=motion_noise,
                      length_unit=units, pose_convention=pose_convention, angle_unit=angle_unit, seed=seed,
                      images=images, plan=plan)
-    click.echo(f"wrote {out} ({len(world.names)} stations, {len(world.points_base)} points) and {truth}"
+    click.echo(f"wrote {out} ({len(world.names)} stations, {session.n_points} points) and {truth}"
                + (f"; images in {render_dir}" if render_dir else ""))
     if render_dir is not None:
         poses = _write_pose_csv(session.T_base_flange, render_dir, paths, pose_convention, angle_unit)
         click.echo(f"wrote {poses}, the recorded flange poses by image; detect and track the points with\n"
                    f"  selfcal extract --images '{render_dir}/*.{image_format}' --poses {poses} --pose-format csv:{pose_convention} "
                    f"--units {units} --angle-unit {angle_unit} --detector {DETECTOR_OF_FEATURE[feature]} "
-                   f"--out extracted.yaml")
+                   + (f"--setup {setup} " if setup == Setup.EYE_TO_HAND else "") + "--out extracted.yaml")
 
 
 #: The extract detector that finds each rendered sticker.

@@ -51,19 +51,24 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():
             lines.append(f"  {name:<6}{value:14.6f}{_se(std, name)}")
-    T = calibration.T_flange_camera
+    T, mount = calibration.T_mount_camera, calibration.mount_frame
     quaternion = transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
+    name = f"T_{mount}_camera"
+    title = (f"hand-eye: camera pose in the flange frame, {name} (p_flange = {name} @ p_camera)" if mount == "flange"
+             else f"hand-eye (eye-to-hand): the fixed camera's pose in the robot base frame, {name} "
+                  f"(p_base = {name} @ p_camera)")
     lines += [
         "",
-        "hand-eye: camera pose in the flange frame, T_flange_camera (p_flange = T_flange_camera @ p_camera)",
+        title,
         f"  translation ({unit})       {_numbers(T[:3, 3])}",
         f"  rotation vector (deg)    {_numbers(_rotvec_deg(T))}",
         f"  quaternion (x, y, z, w)  {_numbers(quaternion, digits=6)}   (ROS's order)",
-        f"  paper's pm = T_camera_flange translation ({unit}) {_numbers(calibration.T_camera_flange[:3, 3])}",
     ]
+    if mount == "flange":
+        lines.append(f"  paper's pm = T_camera_flange translation ({unit}) {_numbers(calibration.T_camera_flange[:3, 3])}")
     if std:
         lines += [
-            f"  standard errors: translation ({unit}, flange axes) "
+            f"  standard errors: translation ({unit}, {mount} axes) "
             + " ".join(f"{std[f'translation_{a}']:.3g}" for a in "xyz")
             + "; rotation (deg, about camera axes) "
             + " ".join(f"{std[f'rotation_{a}_deg']:.3g}" for a in "xyz"),

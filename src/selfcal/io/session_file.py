@@ -5,6 +5,7 @@
     format: selfcal-session/1
     units: {length: mm, angle: deg}        # length: mm | m ; angle: deg | rad
     pose_convention: xyz_quat_wxyz          # how every flange_pose is written
+    setup: eye-in-hand                      # optional: eye-in-hand (default) | eye-to-hand (camera fixed in the cell)
     image_size: [1000, 1000]                # width, height in pixels
     reference: s0                           # optional; default: the first station
     point_names: [P1, P2]                   # optional labels, one per point
@@ -28,12 +29,12 @@ import numpy as np
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
-from selfcal.session import Session, Station
+from selfcal.session import Session, Setup, Station
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
 FORMAT = "selfcal-session/1"
 _TOP_KEYS = {"format", "units", "pose_convention", "image_size", "reference", "point_names", "stations",
-             "comment", "plan"}
+             "comment", "plan", "setup"}
 _STATION_KEYS = {"name", "flange_pose", "points", "image"}
 
 
@@ -91,6 +92,8 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         convention = parse_pose_convention(data["pose_convention"])
     except InputError as error:
         raise fail(f"field 'pose_convention': {error}") from None
+
+    setup = Setup.parse(data.get("setup", Setup.EYE_IN_HAND), f"{source}: field 'setup'")
 
     image_size = data.get("image_size")
     if (not isinstance(image_size, list) or len(image_size) != 2
@@ -156,7 +159,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
             raise fail("field 'point_names': labels must be unique")
     return Session(stations=tuple(stations), reference=reference, length_unit=length_unit,
                    image_size=(image_size[0], image_size[1]), point_names=tuple(point_names or ()),
-                   source=source)
+                   source=source, setup=setup)
 
 
 def _parse_points(value: object, fail) -> np.ndarray:
@@ -199,6 +202,7 @@ def session_to_dict(session: Session, *, pose_convention: str = "xyz_quat_wxyz",
         "format": FORMAT,
         "units": {"length": session.length_unit, "angle": angle_unit},
         "pose_convention": convention.name,
+        **({"setup": str(session.setup)} if session.setup != Setup.EYE_IN_HAND else {}),
         "image_size": [int(session.image_size[0]), int(session.image_size[1])],
         "reference": session.reference,
         "point_names": list(session.point_names),

@@ -21,6 +21,7 @@ from selfcal.camera import Distortion, distortion_vector, pixels_to_normalized, 
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform
 from selfcal.sim.scenes import FEATURES
+from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.world import World
 
 
@@ -153,6 +154,21 @@ def background_card(world: World, rng: np.random.Generator, *, distance_factor: 
     return Card(T, (size, size), background_texture((texels, texels), rng))
 
 
+def gripper_card(world: World, rng: np.random.Generator, *, behind_mm: float = 30.0, texels: int = 512) -> Card:
+    """A textured plate just behind the points of a mirrored eye-to-hand world (fixed to the flange, like the
+    gripper the marks are on), facing the reference camera and wide enough to hold every mark."""
+    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
+    centre, axis = T_base_camera[:3, 3], T_base_camera[:3, 2]
+    offsets = world.points_base - centre
+    depth = float((offsets @ axis).max()) + behind_mm
+    lateral = offsets - np.outer(offsets @ axis, axis)
+    middle = centre + lateral.mean(axis=0) + axis * depth
+    size = 2.0 * float(np.linalg.norm(lateral - lateral.mean(axis=0), axis=1).max()) * 1.5 + 100.0
+    T = _look_at(middle, -axis, -T_base_camera[:3, 1])
+    T[:3, 3] = middle - T[:3, :2] @ np.array([size / 2, size / 2])
+    return Card(T, (size, size), background_texture((texels, texels), rng, contrast=0.25))
+
+
 def background_texture(shape: tuple[int, int], rng: np.random.Generator, *, contrast: float = 0.15) -> np.ndarray:
     """A smooth random texture (sum of blurred noise at several scales), mean 0.5."""
     height, width = shape
@@ -264,10 +280,14 @@ def project_world_points(world: World, points_base: np.ndarray) -> np.ndarray:
     return project(world.K, Distortion.from_dict(world.distortion), T_camera_base, points_base)
 
 
-def render_world(world: World, folder, *, feature: str = "rings", sticker_mm: float = 30.0, blur_px: float = 0.7,
-                 noise: float = 1.0, supersample: int = 3, rng: np.random.Generator,
+def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rings", sticker_mm: float = 30.0,
+                 blur_px: float = 0.7, noise: float = 1.0, supersample: int = 3, rng: np.random.Generator,
                  cards: list[Card] | None = None, image_format: str = "png") -> list:
     """Render every station of ``world``: by default a sticker at each point and a textured wall behind.
+
+    An eye-to-hand world (:class:`~selfcal.sim.fixed_camera.FixedCameraWorld`) is rendered as its mirrored
+    world, the stickers on a textured gripper plate fixed to the flange (``cards`` then in the flange frame),
+    and the wall behind fixed in the cell: the same background image at every station.
 
     Writes ``<folder>/<station>.<image_format>`` (8-bit grayscale; ``png``, or ``jpg`` at quality 90, a third
     of the size) and returns the paths, in station order.
@@ -276,12 +296,19 @@ def render_world(world: World, folder, *, feature: str = "rings", sticker_mm: fl
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    if cards is None:
+    background = 0.5
+    if isinstance(world, FixedCameraWorld):
+        world = world.mirrored()
+        background = background_texture(world.image_size[::-1], rng)
+        if cards is None:
+            cards = sticker_cards(world, feature, size_mm=sticker_mm) + [gripper_card(world, rng)]
+    elif cards is None:
         cards = sticker_cards(world, feature, size_mm=sticker_mm) + [background_card(world, rng)]
     renderer = Renderer(world.K, world.image_size, distortion=world.distortion, supersample=supersample)
     paths = []
     for name, T_base_flange in zip(world.names, world.T_base_flange):
-        image = renderer.render(cards, T_base_flange @ world.T_flange_camera, blur_px=blur_px, noise=noise, rng=rng)
+        image = renderer.render(cards, T_base_flange @ world.T_flange_camera, blur_px=blur_px, noise=noise, rng=rng,
+                                background=background)
         path = folder / f"{name}.{image_format}"
         cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, 90] if image_format == "jpg" else [])
         paths.append(path)

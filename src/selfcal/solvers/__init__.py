@@ -11,11 +11,11 @@ from dataclasses import replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from selfcal.errors import InputError
+from selfcal.errors import DegenerateError, InputError
 
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.solvers.linear import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
 from selfcal.solvers.plan import plan_warnings
@@ -63,16 +63,31 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
         options = options_for(method, **values)
     elif values:
         options = replace(options, **values)
-    plan = MotionPlan.of(session, options.tolerances)
+    # Eye-to-hand is solved as the eye-in-hand session of the inverted poses (Session.mirrored): its
+    # "T_flange_camera" is T_base_camera, its "points_base" the points in the flange frame.
+    solved = session.mirrored() if session.setup == Setup.EYE_TO_HAND else session
+    plan = MotionPlan.of(solved, options.tolerances)
     # The systems solved are small (the points eliminated): a multi-threaded BLAS spends more time waking its
     # threads than working on them (a 186 x 186 Cholesky: 1.2 ms on two threads, 0.17 ms on one).
-    with threadpool_limits(1, user_api="blas"):
-        calibration = METHODS[method](session, plan, options)
+    try:
+        with threadpool_limits(1, user_api="blas"):
+            calibration = METHODS[method](solved, plan, options)
+    except DegenerateError as error:
+        if solved is session:
+            raise
+        raise DegenerateError(f"{error} ({EYE_TO_HAND_TERMS})") from None
+    calibration = replace(calibration, setup=session.setup)
     if calibration.residuals is None:
-        residuals, points_base = evaluate_residuals(session, calibration)
-        calibration = replace(calibration, residuals=residuals, points_base=points_base)
-    warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
+        residuals, points = evaluate_residuals(solved, calibration)
+        calibration = replace(calibration, residuals=residuals, points_scene=points)
+    warnings = plan_warnings(solved, plan, calibration, options.pixel_noise_px)
     verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
                    verdict_reasons=tuple(reasons), image_size=tuple(session.image_size),
                    point_names=tuple(session.point_names), session_source=session.source)
+
+
+#: How the motion words of a refusal read for an eye-to-hand session (docs/conventions.md).
+EYE_TO_HAND_TERMS = ("eye-to-hand: a pure translation is one of the flange, as for eye-in-hand; a pure rotation is "
+                     "a rotation of the flange about the robot base's origin; any other rotation of the flange "
+                     "counts as a rotating motion")

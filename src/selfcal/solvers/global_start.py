@@ -162,7 +162,8 @@ def global_start(session: Session) -> GlobalStart:
     robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
     for _, screen, x in screened[:FINALISTS]:
         K, T = screen.K(x), screen.T_flange_camera(x)
-        model = ReprojectionModel(ModelSpec(distortion=DistortionModel.K1, pixel_noise_px=1.0, robot_noise=robot_noise),
+        model = ReprojectionModel(ModelSpec(distortion=DistortionModel.K1, pixel_noise_px=1.0, robot_noise=robot_noise,
+                                            inverted_poses=session.poses_inverted),
                                   observations, T[:3, :3])
         result = _prefit(model, points_px, K, T, 100, (width, height), robust=True)
         if result is not None:

@@ -88,7 +88,7 @@ def solve_linear(session: Session, plan: MotionPlan, options: Options = Options(
     K /= K[2, 2]
     warnings += session_warnings(session, plan)
     return Calibration(method=Method.LINEAR, intrinsics=Intrinsics.from_K(K),
-                       T_flange_camera=invert_transform(make_transform(R_camera_flange, pm)),
+                       T_mount_camera=invert_transform(make_transform(R_camera_flange, pm)),
                        length_unit=session.length_unit, reference=session.reference,
                        motion_groups=plan.groups(), warnings=tuple(warnings))
 

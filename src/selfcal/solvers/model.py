@@ -48,12 +48,18 @@ class ModelSpec:
     robot_noise : tuple of float or None
         ``(position sigma in the session length unit, rotation sigma in radians)`` of every recorded
         flange pose, or None to treat the poses as exact.
+    inverted_poses : bool
+        The poses given are the inverses of the recorded ones (an eye-to-hand session solved as eye-in-hand:
+        ``T_base_flange`` given = ``inv(T_base_flange recorded)``). The pose corrections then stay those of the
+        recorded poses (rotation in the flange frame, translation in the base frame), so that the robot's noise
+        means what it means for an eye-in-hand session.
     """
 
     skew: bool = False
     distortion: DistortionModel = DistortionModel.NONE
     pixel_noise_px: float = 1.0
     robot_noise: tuple[float, float] | None = None
+    inverted_poses: bool = False
 
     @property
     def intrinsic_names(self) -> tuple[str, ...]:
@@ -220,12 +226,20 @@ class ReprojectionModel:
     def _forward(self, x: np.ndarray):
         obs = self.obs
         corrections = self.pose_corrections(x)
-        R_base_flange_measured = obs.T_base_flange[:, :3, :3]
-        t_base_flange = obs.T_base_flange[:, :3, 3] + corrections[:, 3:]
-        E = exp_so3(-corrections[:, :3])  # R_flange_base (corrected) = E R_base_flange_measured^T
-        R_flange_base = E @ np.swapaxes(R_base_flange_measured, 1, 2)
         P = self.points(x)[obs.point]
-        p_flange = np.einsum("mij,mj->mi", R_flange_base[obs.station], P - t_base_flange[obs.station])
+        if self.spec.inverted_poses:
+            # the recorded pose U = inv(given), corrected: U_true = [R_U exp(dtheta), t_U + dt]; p = U_true P
+            R_recorded = np.swapaxes(obs.T_base_flange[:, :3, :3], 1, 2)
+            t_recorded = -np.einsum("sij,sj->si", R_recorded, obs.T_base_flange[:, :3, 3])
+            R_flange_base = R_recorded @ exp_so3(corrections[:, :3])  # d p / d P
+            p_flange = (np.einsum("mij,mj->mi", R_flange_base[obs.station], P)
+                        + (t_recorded + corrections[:, 3:])[obs.station])
+        else:
+            R_base_flange_measured = obs.T_base_flange[:, :3, :3]
+            t_base_flange = obs.T_base_flange[:, :3, 3] + corrections[:, 3:]
+            E = exp_so3(-corrections[:, :3])  # R_flange_base (corrected) = E R_base_flange_measured^T
+            R_flange_base = E @ np.swapaxes(R_base_flange_measured, 1, 2)
+            p_flange = np.einsum("mij,mj->mi", R_flange_base[obs.station], P - t_base_flange[obs.station])
         omega = x[self.s_rotation]
         R_camera_flange = exp_so3(-omega) @ self.R_flange_camera0.T
         p_camera = (p_flange - x[self.s_translation]) @ R_camera_flange.T
@@ -308,8 +322,13 @@ class ReprojectionModel:
         J_pose = prior = None
         if spec.robot_noise:
             dtheta = corrections[obs.station, :3]
-            J_pose = np.concatenate([G_f @ (skew_matrix(p_flange) @ left_jacobian(-dtheta)),
-                                     G_f @ (-R_flange_base_obs)], axis=2) / spec.pixel_noise_px
+            if spec.inverted_poses:  # d(R_U exp(dtheta) P) / d dtheta and d(t_U + dt) / d dt
+                P = self.points(x)[obs.point]
+                J_pose = np.concatenate([G_f @ (-R_flange_base_obs @ skew_matrix(P) @ left_jacobian(-dtheta)),
+                                         np.broadcast_to(G_f, (M, 2, 3))], axis=2) / spec.pixel_noise_px
+            else:
+                J_pose = np.concatenate([G_f @ (skew_matrix(p_flange) @ left_jacobian(-dtheta)),
+                                         G_f @ (-R_flange_base_obs)], axis=2) / spec.pixel_noise_px
             sigma_t, sigma_r = spec.robot_noise
             prior = np.array([1 / sigma_r] * 3 + [1 / sigma_t] * 3)
         return JacobianBlocks(J_calibration / spec.pixel_noise_px, J_point / spec.pixel_noise_px, J_pose, prior)

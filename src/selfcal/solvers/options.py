@@ -48,11 +48,12 @@ class Loss(StrEnum):
 
 @dataclass(frozen=True)
 class Prior:
-    """A starting point for refinement: intrinsics, hand-eye transform (session length unit) and, optionally,
-    the lens distortion (its coefficients that the refined model does not carry are dropped)."""
+    """A starting point for refinement: intrinsics, hand-eye transform (session length unit; ``T_flange_camera``,
+    or ``T_base_camera`` for an eye-to-hand session) and, optionally, the lens distortion (its coefficients that
+    the refined model does not carry are dropped)."""
 
     K: np.ndarray
-    T_flange_camera: np.ndarray
+    T_mount_camera: np.ndarray
     distortion: Distortion = field(default_factory=Distortion)
 
 

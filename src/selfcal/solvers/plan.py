@@ -158,14 +158,14 @@ def points_outside_image(session: Session) -> list[CalibrationWarning]:
 
 def predicted_accuracy(session: Session, calibration: Calibration, pixel_noise_px: float) -> Uncertainty | None:
     """The Cramér-Rao bound of the session's geometry at the calibration's estimate."""
-    points = calibration.points_base
+    points = calibration.points_scene
     if points is None:
         return None
     used = np.all(np.isfinite(points), axis=1)
     visible = np.all(np.isfinite(session.points_px), axis=2)[:, used]
     distortion = calibration.distortion
     model = "k1k2p1p2" if np.any(distortion.vector) else "none"
-    bound = cramer_rao_bound(calibration.K, calibration.T_flange_camera, points[used], session.T_base_flange,
+    bound = cramer_rao_bound(calibration.K, calibration.T_mount_camera, points[used], session.T_base_flange,
                              pixel_noise_px=pixel_noise_px, visible=visible, skew=False,
                              distortion_model=model, distortion=distortion)
     return None if not np.isfinite(bound.condition) else bound
@@ -184,7 +184,7 @@ def plan_findings(session: Session, plan: MotionPlan, calibration: Calibration, 
     """What is questionable about the plan, without the accuracy phrase (see :func:`plan_warnings`)."""
     findings = []
     translations, rotating = plan.translations, plan.rotating
-    R_camera_flange = calibration.T_camera_flange[:3, :3]
+    R_camera_flange = calibration.T_mount_camera[:3, :3].T
     in_camera = {m.name: R_camera_flange @ (m.b / np.linalg.norm(m.b)) for m in translations}
     for name, d in in_camera.items():
         axis = int(np.argmax(np.abs(d)))

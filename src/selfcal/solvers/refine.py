@@ -45,11 +45,11 @@ def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None
     """``K, distortion, T_flange_camera, warnings, start``: from the prior, the linear method, or (without
     enough pure translations and rotations) the global search of :mod:`selfcal.solvers.global_start`."""
     if prior is not None:
-        return prior.K, prior.distortion, prior.T_flange_camera, points_outside_image(session), {"kind": "prior"}
+        return prior.K, prior.distortion, prior.T_mount_camera, points_outside_image(session), {"kind": "prior"}
     if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
         try:
             linear = solve_linear(session, plan)
-            return linear.K, Distortion(), linear.T_flange_camera, list(linear.warnings), {"kind": "linear"}
+            return linear.K, Distortion(), linear.T_mount_camera, list(linear.warnings), {"kind": "linear"}
         except DegenerateError:
             pass  # coplanar translations, parallel axes: the global search still may start it
     check_flange_moves(plan, "no start for the refinement")
@@ -125,7 +125,7 @@ def _spec(session: Session, options: RefineOptions) -> ModelSpec:
         sigma_mm, sigma_deg = options.robot_noise
         noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
     return ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
-                     robot_noise=noise)
+                     robot_noise=noise, inverted_poses=session.poses_inverted)
 
 
 def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, start: Refinement | None = None,
@@ -216,12 +216,12 @@ def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, r
                        suspects=suspects(model, x, fit.normal, session, point_index)
                        if options.loss == Loss.LINEAR else ())
     return Calibration(
-        method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_flange_camera=model.T_flange_camera(x),
+        method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_mount_camera=model.T_flange_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),
         warnings=tuple(warnings), distortion=model.distortion(x),
         uncertainty=calibration_covariance(normal, model, 1.0 if noise else variance_factor),
         residuals=Residuals.from_observations(residual_px, model.obs.station, point_index, session),
         downweighted=_downweighted(options.loss, options.loss_scale_px, residual_px, model.obs.station,
                                    point_index, session),
-        points_base=_scatter_points(model.points(x), used), fit=report,
+        points_scene=_scatter_points(model.points(x), used), fit=report,
     )

@@ -85,6 +85,6 @@ def solve_sun2017(session: Session, plan: MotionPlan, options: Options = Options
             WarningKind.BEHIND_CAMERA, f"the solution puts points behind the camera at station(s) "
             f"{', '.join(behind)}: the data do not fit the model; check point order and poses"))
     T_flange_camera = invert_transform(make_transform(R_camera_flange, pm))
-    return Calibration(method=Method.SUN2017, intrinsics=Intrinsics.from_K(K), T_flange_camera=T_flange_camera,
+    return Calibration(method=Method.SUN2017, intrinsics=Intrinsics.from_K(K), T_mount_camera=T_flange_camera,
                        length_unit=session.length_unit, reference=session.reference,
                        motion_groups=plan.groups(), warnings=tuple(warnings))

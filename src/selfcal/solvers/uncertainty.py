@@ -58,8 +58,12 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
                      T_base_flange: np.ndarray, *, pixel_noise_px: float, visible: np.ndarray | None = None,
                      skew: bool = True, distortion_model: DistortionModel | str = DistortionModel.NONE,
                      distortion: Distortion | dict | None = None,
-                     robot_noise: tuple[float, float] | None = None) -> Uncertainty:
+                     robot_noise: tuple[float, float] | None = None, inverted_poses: bool = False) -> Uncertainty:
     """The Cramér-Rao lower bound on the calibration parameters for one session geometry.
+
+    For an eye-to-hand geometry pass its mirrored form (:meth:`selfcal.session.Session.mirrored`):
+    ``T_base_camera`` as ``T_flange_camera``, the points in the flange frame, the inverted poses and
+    ``inverted_poses=True``.
 
     Parameters
     ----------
@@ -82,6 +86,8 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
         :class:`~selfcal.camera.Distortion` or named coefficients).
     robot_noise : tuple of float, optional
         ``(position sigma, rotation sigma in radians)`` of each recorded flange pose.
+    inverted_poses : bool
+        ``T_base_flange`` holds the inverses of the recorded poses (see :class:`~selfcal.solvers.model.ModelSpec`).
 
     Returns
     -------
@@ -94,7 +100,7 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
     station, point = np.nonzero(visible)
     observations = Observations(station, point, np.zeros((len(station), 2)), np.asarray(T_base_flange), N)
     spec = ModelSpec(skew=skew, distortion=distortion_model, pixel_noise_px=pixel_noise_px,
-                     robot_noise=robot_noise)
+                     robot_noise=robot_noise, inverted_poses=inverted_poses)
     model = ReprojectionModel(spec, observations, T_flange_camera[:3, :3])
     if not isinstance(distortion, Distortion):
         distortion = Distortion.from_dict(distortion, DistortionModel.K1K2P1P2)

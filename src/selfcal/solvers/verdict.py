@@ -9,7 +9,7 @@ import numpy as np
 from selfcal.camera import project
 from selfcal.geometry import invert_transform
 from selfcal.result import Calibration, FitReport, Residuals, Verdict
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.solvers.triangulation import triangulate_points
 from selfcal.units import length_to_mm
 
@@ -29,6 +29,8 @@ class Thresholds:
     condition_poor: float = 1e12
     hand_eye_mm_implausible: float = 2000.0
     points_mm_implausible: float = 1e6
+    fixed_camera_mm_implausible: float = 20000.0  # eye-to-hand: the camera from the robot's base
+    gripper_points_mm_implausible: float = 3000.0  # eye-to-hand: the marks from the flange
     structure_f_poor: float = 10.0
     station_f_poor: float = 4.0
     robot_factor_poor: float = 4.0
@@ -47,7 +49,7 @@ def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Resi
         The triangulated points, NaN where a point could not be placed.
     """
     K, distortion = calibration.K, calibration.distortion
-    T_base_camera = session.T_base_flange @ calibration.T_flange_camera
+    T_base_camera = session.T_base_flange @ calibration.T_mount_camera
     points = triangulate_points(K, distortion.vector, T_base_camera, session.points_px)
     used = np.all(np.isfinite(points), axis=1)
     if not used.any():
@@ -63,16 +65,21 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
           thresholds: Thresholds = Thresholds()) -> tuple[Verdict, list[str]]:
     """The verdict and its reasons."""
     failed, poor = [], []
-    offset_mm = length_to_mm(float(np.linalg.norm(calibration.T_flange_camera[:3, 3])), calibration.length_unit)
-    if offset_mm > thresholds.hand_eye_mm_implausible:
-        hint = ("the poses' lengths look like millimetres declared as metres (units.length)"
-                if calibration.length_unit == "m" else "check the unit of the poses' lengths (units.length)")
-        failed.append(f"the camera comes out {offset_mm / 1000:.3g} m from the flange, implausible for a camera "
-                      f"on a robot's flange: {hint}")
-    points = calibration.points_base
+    fixed = calibration.setup == Setup.EYE_TO_HAND
+    hint = ("the poses' lengths look like millimetres declared as metres (units.length)"
+            if calibration.length_unit == "m" else "check the unit of the poses' lengths (units.length)")
+    offset_mm = length_to_mm(float(np.linalg.norm(calibration.T_mount_camera[:3, 3])), calibration.length_unit)
+    if offset_mm > (thresholds.fixed_camera_mm_implausible if fixed else thresholds.hand_eye_mm_implausible):
+        where = "the robot's base, implausible for a camera in a robot cell" if fixed else \
+            "the flange, implausible for a camera on a robot's flange"
+        failed.append(f"the camera comes out {offset_mm / 1000:.3g} m from {where}: {hint}")
+    points = calibration.points_scene
     if points is not None and np.isfinite(points).any():
         distance_mm = length_to_mm(float(np.nanmedian(np.linalg.norm(points, axis=1))), calibration.length_unit)
-        if distance_mm > thresholds.points_mm_implausible:
+        if fixed and distance_mm > thresholds.gripper_points_mm_implausible:
+            failed.append(f"the points come out {distance_mm / 1000:.3g} m from the flange, implausible for marks on "
+                          f"the gripper: {hint}, and check the point order")
+        elif not fixed and distance_mm > thresholds.points_mm_implausible:
             failed.append(f"the scene points come out {distance_mm / 1e6:.3g} km from the robot's base, implausible "
                           "for a robot cell: check the unit of the poses' lengths (units.length) and the point order")
     fit = calibration.fit

@@ -30,8 +30,9 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
+from selfcal.geometry import invert_transform
 from selfcal.motions import MotionKind, classify_poses
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.vision.progress import progress
 from selfcal.vision.board_tracking import track_board
@@ -88,7 +89,7 @@ def load_gray(path: Path) -> np.ndarray:
 def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector: str,
             points: str | None = None, reference: str | None = None, session_dir: Path = Path("."),
             pixel_noise_px: float = PIXEL_NOISE_PX, prior: Prior | None = None,
-            mask: Path | None = None) -> Extraction:
+            mask: Path | None = None, setup: Setup | str = Setup.EYE_IN_HAND) -> Extraction:
     """Detect and track points in ``images`` taken at flange poses ``poses (S, 4, 4)``.
 
     Parameters
@@ -112,6 +113,11 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
         Start of the rough calibrations when the session has no pure translations.
     mask : pathlib.Path, optional
         Regions where no natural feature may be taken (:mod:`selfcal.vision.masks`); ``features`` only.
+    setup : Setup or str
+        ``eye-to-hand``: the points are on the gripper and the camera is fixed. The points are tracked in the
+        mirrored session (the poses inverted, :meth:`selfcal.session.Session.mirrored`), where the tracking's
+        predictions hold as they do for eye-in-hand, and a point detector's candidates that stay at one pixel
+        in most images (the static background) are left out. ``prior`` then holds ``T_base_camera``.
 
     Raises
     ------
@@ -135,7 +141,10 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     if mask is not None and detector != "features":
         raise InputError(f"--mask applies to --detector features, not {detector}")
     mask_image = None if mask is None else load_mask(mask, (width, height))
-    tracks = _track(detector, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask_image)
+    setup = Setup.parse(setup, "--setup")
+    fixed = setup == Setup.EYE_TO_HAND
+    tracks = _track(detector, gray, ref, points, images, invert_transform(poses) if fixed else poses, names,
+                    length_unit, pixel_noise_px, prior, mask_image, drop_static=fixed)
     seen = np.all(np.isfinite(tracks.observed), axis=2)
     for k in range(tracks.observed.shape[1]):
         if seen[:, k].sum() < 2:
@@ -146,20 +155,21 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     notes = [*tracks.notes, *(f"image {images[s].name}: no point found; the station is kept with every point null"
                               for s in np.flatnonzero(~seen.any(axis=1)))]
     session = build_session(tracks.observed, poses, names, images, ref, length_unit, (width, height),
-                            tracks.point_names, session_dir)
+                            tracks.point_names, session_dir, setup)
     return Extraction(session, tuple(notes), tracks.candidates, tracks.predicted, tracks.status, tuple(images),
                       tuple(names), tracks.dropped)
 
 
-def _track(detector: str, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask):
+def _track(detector: str, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask,
+           drop_static: bool = False):
     if detector.startswith(("chessboard:", "charuco:")):
         return track_board(BoardDetector(parse_board(detector)), gray, ref, parse_points_spec(points, board=True),
                            images, poses, length_unit, pixel_noise_px, prior)
     if detector == "features":
         spec = parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False)
         return FeatureTracker(gray, poses, ref, spec, names, images, length_unit, pixel_noise_px, prior, mask).run()
-    matchers = {"circles": lambda: CandidateMatcher(CircleDetector(), gray),
-                "crosses": lambda: CandidateMatcher(CrossDetector(), gray),
+    matchers = {"circles": lambda: CandidateMatcher(CircleDetector(), gray, drop_static=drop_static),
+                "crosses": lambda: CandidateMatcher(CrossDetector(), gray, drop_static=drop_static),
                 "template": lambda: TemplateMatcher(gray)}
     if detector not in matchers:
         raise InputError(f"unknown detector {detector!r}; use {', '.join(DETECTORS[:-1])} or {DETECTORS[-1]}")

@@ -79,7 +79,7 @@ def gate_of(error: np.ndarray) -> float:
 
 
 def prior_of(calibration: Calibration) -> Prior:
-    return Prior(calibration.K, calibration.T_flange_camera, calibration.distortion)
+    return Prior(calibration.K, calibration.T_mount_camera, calibration.distortion)
 
 
 class FeatureTracker:

@@ -22,17 +22,19 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from selfcal.camera import DistortionModel, project
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import invert_transform
 from selfcal.motions import MotionKind
 from selfcal.result import Calibration
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Loss, Method, Prior, RefineOptions
 from selfcal.vision.correspondence import (SiftMatcher, apply_homography, assign, homography_affine, match_rotation,
                                            match_translation, rotation_homography, translation_model)
+from selfcal.vision.points import Candidates
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import extract_patch, match_template
 
@@ -136,12 +138,14 @@ def predict_pixels(calibration: Calibration, points_base: np.ndarray, T_base_fla
 
 
 def build_session(observed: np.ndarray, poses: np.ndarray, names: list[str], images: list, ref: int,
-                  length_unit: str, size: tuple[int, int], point_names, session_dir: Path) -> Session:
+                  length_unit: str, size: tuple[int, int], point_names, session_dir: Path,
+                  setup: Setup = Setup.EYE_IN_HAND) -> Session:
     """The session of what is observed, the reference station first, image paths relative to ``session_dir``."""
     order = [ref, *[s for s in range(len(images)) if s != ref]]
     relative = [Path(os.path.relpath(Path(images[s]).resolve(), Path(session_dir).resolve())).as_posix() for s in order]
     return Session.from_arrays(poses[order], observed[order], length_unit=length_unit, image_size=size,
-                               names=[names[s] for s in order], point_names=tuple(point_names), images=relative)
+                               names=[names[s] for s in order], point_names=tuple(point_names), images=relative,
+                               setup=setup)
 
 
 def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: DistortionModel) -> RefineOptions:
@@ -176,14 +180,37 @@ def calibration_affine(calibration: Calibration, point: np.ndarray, T_base_flang
     return A_there @ np.linalg.inv(A_ref)
 
 
+#: A candidate with one within this many pixels in more than half of the other images is static (eye-to-hand).
+STATIC_PX = 2.0
+
+
+def drop_static_candidates(candidates: list[Candidates]) -> list[Candidates]:
+    """Leave out the candidates that stay put: with a fixed camera (eye-to-hand) the points on the gripper move
+    between the images and the background does not."""
+    kept = []
+    for s, own in enumerate(candidates):
+        if len(own.xy) == 0 or len(candidates) < 3:
+            kept.append(own)
+            continue
+        repeats = np.zeros(len(own.xy), int)
+        for t, other in enumerate(candidates):
+            if t != s and len(other.xy):
+                repeats += cKDTree(other.xy).query(own.xy, distance_upper_bound=STATIC_PX)[0] <= STATIC_PX
+        moving = repeats <= (len(candidates) - 1) / 2
+        kept.append(Candidates(own.xy[moving], own.score[moving], own.size[moving]))
+    return kept
+
+
 class CandidateMatcher:
     """Tracking with a point detector (circles, crosses): its candidates in every image, assigned to the
     points' predictions and refined."""
 
-    def __init__(self, detector, gray: list[np.ndarray]):
+    def __init__(self, detector, gray: list[np.ndarray], *, drop_static: bool = False):
         self.detector = detector
         self.gray = gray
         self.candidates = [detector.candidates(image) for image in gray]
+        if drop_static:
+            self.candidates = drop_static_candidates(self.candidates)
 
     def reference_points(self, ref: int, spec: PointsSpec) -> tuple[np.ndarray, np.ndarray]:
         """The points chosen in the reference image ``(N, 2)`` and their feature sizes ``(N,)``."""
