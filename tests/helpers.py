@@ -50,10 +50,10 @@ def relative_errors(calibration, world: World, length_scale=1.0):
 
 def assert_within_standard_errors(calibration, world: World, k: float):
     """Every intrinsic (skew aside) and every hand-eye component within ``k`` reported standard errors of the
-    world's truth."""
+    world's truth (for an eye-to-hand calibration give the mirrored world)."""
     from selfcal.lab.montecarlo import errors_of
 
-    errors = errors_of(calibration.K, calibration.T_flange_camera, world)
+    errors = errors_of(calibration.K, calibration.T_mount_camera, world)
     std = calibration.uncertainty.std
     for name in ("fu", "fv", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg", "translation_x",
                  "translation_y", "translation_z"):

@@ -21,7 +21,8 @@ _FORMAT_HELP = "; ".join(f"{name}: {description}" for name, (_, description) in 
               help=f"One of {', '.join(format_names())}. {_FORMAT_HELP}; pose:CONVENTION: T_flange_camera in a "
                    "pose convention (kuka_abc, ur_rotvec, xyz_quat_xyzw, ...), one CSV row.")
 @click.option("--out", default="-", show_default=True, metavar="FILE|-", help="File to write, or - for stdout.")
-@click.option("--parent", default=None, metavar="FRAME", help="Flange frame name [default: tool0].")
+@click.option("--parent", default=None, metavar="FRAME", help="Flange frame name [default: tool0], or the base frame's of an eye-to-hand calibration "
+                   "[default: base_link].")
 @click.option("--child", default=None, metavar="FRAME",
               help="Camera frame name [default: camera_optical_frame; camera_link with --mount-frame].")
 @click.option("--mount-frame", is_flag=True,

@@ -50,9 +50,12 @@ def report(session_path, result_path, out, pixel_noise):
         data = read_structured_file(result_path)
         calibration = result_from_dict(data, source=str(result_path))
         stations = set(calibration.residuals.per_station) if calibration.residuals else set()
-        if not stations <= set(session.names) or (calibration.points_base is not None
-                                                  and len(calibration.points_base) != session.n_points):
+        if not stations <= set(session.names) or (calibration.points_scene is not None
+                                                  and len(calibration.points_scene) != session.n_points):
             raise InputError(f"{result_path}: this result is not of {session_path} (its stations or points differ)")
+        if calibration.setup != session.setup:
+            raise InputError(f"{result_path}: an {calibration.setup} result, but {session_path} is an {session.setup} "
+                             "session")
         recorded = data.get("session_sha256")
         if recorded and recorded != file_sha256(session_path):
             click.echo(f"selfcal: note: {result_path} was computed from another version of {session_path} "

@@ -25,7 +25,8 @@ from selfcal.result import Calibration
 
 #: Every export format by name (``pose:CONVENTION`` apart), with what it is for.
 FORMATS: dict[str, tuple[Callable[[Calibration, ExportOptions], str], str]] = {
-    "opencv-yaml": (opencv_yaml, "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients, R/t_cam2gripper"),
+    "opencv-yaml": (opencv_yaml, "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients, R/t_cam2gripper "
+                                 "(R/t_cam2base for eye-to-hand)"),
     "ros-camera-info": (camera_info, "ROS camera_info YAML (camera_calibration_parsers), plumb_bob"),
     "ros-tf": (tf, "the hand-eye as a ROS TransformStamped, with ROS 1 and ROS 2 static_transform_publisher lines"),
     "urdf": (urdf, "a fixed URDF joint (xyz, rpy)"),
@@ -56,7 +57,7 @@ def export(calibration: Calibration, format_name: str, options: ExportOptions | 
         An unknown format or pose convention, a ``failed`` calibration (unless ``options.force``), or a
         calibration the format cannot hold (a skew in a format without one, a result without image size).
     """
-    options = options or ExportOptions()
+    options = (options or ExportOptions()).for_calibration(calibration)
     writer = writer_for(format_name, options)
     require_usable(calibration, options)
     return writer(calibration, options)

@@ -1,13 +1,14 @@
 """Camera-model formats of other calibration tools: ``kalibr`` (a camchain YAML, pinhole-radtan) and ``mrcal``
 (a ``.cameramodel``, LENSMODEL_OPENCV4). Neither has a skew; kalibr has no hand-eye field (the transform is in
-the comment), mrcal's extrinsics are ``rt_cam_ref`` with the flange as the reference frame, in metres.
+the comment), mrcal's extrinsics are ``rt_cam_ref`` with the flange (the robot's base for eye-to-hand) as the reference frame,
+in metres.
 """
 
 from __future__ import annotations
 
 from scipy.spatial.transform import Rotation
 
-from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, require_image_size,
+from selfcal.exports.common import (ExportOptions, mount_words, comment_block, describe, hand_eye, numbers, require_image_size,
                                     require_no_skew)
 from selfcal.geometry import invert_transform
 from selfcal.result import Calibration
@@ -34,7 +35,7 @@ def mrcal(calibration: Calibration, options: ExportOptions) -> str:
     T_camera_parent = invert_transform(hand_eye(calibration, options))
     rt = [*Rotation.from_matrix(T_camera_parent[:3, :3]).as_rotvec(), *T_camera_parent[:3, 3]]
     notes = describe(calibration, options) + [
-        f"extrinsics: rt_cam_ref, the reference frame being {options.parent_frame} (the flange), metres"]
+        f"extrinsics: rt_cam_ref, the reference frame being {options.parent_frame} ({mount_words(calibration)}), metres"]
     return (comment_block(notes) + "{\n    'lensmodel': 'LENSMODEL_OPENCV4',\n"
             + f"    'intrinsics': {numbers([i.fu, i.fv, i.u0, i.v0, *calibration.distortion.vector])},\n"
             + f"    'imagersize': [{width}, {height}],\n"

@@ -1,14 +1,15 @@
 """What every export needs: the frames and units of the hand-eye transform, and the header comment.
 
 The exported transform is ``T_<parent>_<child>``: ``parent`` is the flange frame (``tool0`` in ROS-Industrial,
-REP 199), ``child`` the camera's optical frame (z forward, x right, y down: the frame selfcal estimates), or,
+REP 199) of an eye-in-hand calibration, the robot's base frame (``base_link``) of an eye-to-hand one, ``child``
+the camera's optical frame (z forward, x right, y down: the frame selfcal estimates), or,
 with ``mount_frame``, the camera's body frame of REP 103 (x forward, y left, z up), which many camera drivers
 put at the top of their own tf tree.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -17,6 +18,7 @@ from selfcal._version import __version__
 from selfcal.errors import InputError
 from selfcal.geometry import transform_to_pose
 from selfcal.result import Calibration, Verdict
+from selfcal.session import Setup
 from selfcal.units import LENGTH_UNITS_IN_MM
 
 #: ``T_optical_body``: the REP 103 body frame (x forward, y left, z up) seen from the optical frame (z forward,
@@ -34,9 +36,10 @@ class ExportOptions:
     Attributes
     ----------
     parent, child : str or None
-        Frame names (default ``tool0`` and ``camera_optical_frame``, or ``camera_link`` with ``mount_frame``).
+        Frame names (default ``tool0``, ``base_link`` for an eye-to-hand calibration (:meth:`for_calibration`),
+        and ``camera_optical_frame``, or ``camera_link`` with ``mount_frame``).
     mount_frame : bool
-        Export the flange-to-body transform (REP 103) instead of flange-to-optical.
+        Export the mount-to-body transform (REP 103) instead of mount-to-optical.
     camera_name : str
         The camera's name where a format has one (camera_info, kalibr's topic).
     length_unit : str or None
@@ -61,10 +64,23 @@ class ExportOptions:
     def child_frame(self) -> str:
         return self.child or ("camera_link" if self.mount_frame else "camera_optical_frame")
 
+    def for_calibration(self, calibration: Calibration) -> ExportOptions:
+        """These options with the parent frame defaulting to the calibration's mount: ``base_link`` for a fixed
+        camera (eye-to-hand), ``tool0`` for one on the flange."""
+        if self.parent is None and calibration.setup == Setup.EYE_TO_HAND:
+            return replace(self, parent="base_link")
+        return self
+
+
+def mount_words(calibration: Calibration) -> str:
+    """What the parent frame is, for comments: ``the flange`` or ``the robot's base frame``."""
+    return "the robot's base frame" if calibration.setup == Setup.EYE_TO_HAND else "the flange"
+
 
 def hand_eye(calibration: Calibration, options: ExportOptions, length_unit: str = "m") -> np.ndarray:
-    """``T_<parent>_<child>`` (4x4), translation in ``length_unit``."""
-    T = calibration.T_flange_camera.copy()
+    """``T_<parent>_<child>`` (4x4), translation in ``length_unit``: ``T_flange_camera`` (eye-in-hand) or
+    ``T_base_camera`` (eye-to-hand), to the body frame with ``mount_frame``."""
+    T = calibration.T_mount_camera.copy()
     T[:3, 3] *= LENGTH_UNITS_IN_MM[calibration.length_unit] / LENGTH_UNITS_IN_MM[length_unit]
     return T @ T_OPTICAL_BODY if options.mount_frame else T
 
@@ -111,6 +127,8 @@ def describe(calibration: Calibration, options: ExportOptions, length_unit: str 
              + (f" of {calibration.session_source}" if calibration.session_source else ""),
              f"verdict: {calibration.verdict or 'not judged (a method run without selfcal.calibrate)'}"
              + (f" ({'; '.join(calibration.verdict_reasons)})" if calibration.verdict_reasons else "")]
+    if calibration.setup == Setup.EYE_TO_HAND:
+        lines.append("eye-to-hand: the camera is fixed; the transform below is its pose in the robot's base frame")
     lines.append(f"hand-eye: T_{options.parent_frame}_{options.child_frame} (p_{options.parent_frame} = T "
                  f"p_{options.child_frame}), lengths in {length_unit}; the child is the camera's "
                  + ("body frame (REP 103: x forward, y left, z up)" if options.mount_frame else
@@ -124,7 +142,7 @@ def describe(calibration: Calibration, options: ExportOptions, length_unit: str 
         translation = " ".join(f"{std[f'translation_{a}'] * scale:.3g}" for a in "xyz")
         lines.append(f"standard errors: {pixels} (pixels; distortion coefficients unitless)")
         lines.append(f"standard errors: hand-eye rotation {rotation} deg (about the optical frame's x y z), "
-                     f"translation {translation} {length_unit} (along the flange's x y z)")
+                     f"translation {translation} {length_unit} (along the {'base frame' if calibration.setup == Setup.EYE_TO_HAND else 'flange'}'s x y z)")
     else:
         lines.append(f"standard errors: none (method {calibration.method} gives none; use method refined)")
     return lines

@@ -1,4 +1,5 @@
-"""``pose:CONVENTION``: the camera on the flange (``T_flange_camera``, or the body frame with ``mount_frame``) in
+"""``pose:CONVENTION``: the camera on the flange (``T_flange_camera``, or the body frame with ``mount_frame``;
+``T_base_camera`` for a fixed camera, which a controller takes as a base or user frame) in
 any of selfcal's pose conventions, as a one-row CSV that a robot controller's tool frame takes
 (``kuka_abc``: X, Y, Z, A, B, C; ``ur_rotvec``: the TCP offset; ...), read back by ``read_pose_csv``.
 Angles in degrees (radians for ``ur_rotvec``, as UR's controller writes them).

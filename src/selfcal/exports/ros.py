@@ -11,6 +11,7 @@ import numpy as np
 from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, quaternion_xyzw,
                                     require_image_size, rpy)
 from selfcal.result import Calibration
+from selfcal.session import Setup
 
 
 def _pose(calibration: Calibration, options: ExportOptions) -> tuple[list[float], list[float]]:
@@ -84,8 +85,15 @@ def urdf(calibration: Calibration, options: ExportOptions) -> str:
             + f'  <origin xyz="{" ".join(map(_g, T[:3, 3]))}" rpy="{" ".join(map(_g, rpy(T)))}"/>\n</joint>\n')
 
 
-def _easy_handeye_frames(options: ExportOptions) -> dict:
-    return {"robot_base_frame": "base_link", "robot_effector_frame": options.parent_frame,
+def _fixed(calibration: Calibration) -> bool:
+    return calibration.setup == Setup.EYE_TO_HAND
+
+
+def _easy_handeye_frames(calibration: Calibration, options: ExportOptions) -> dict:
+    """easy_handeye's frames: its transform is robot_effector_frame -> tracking_base_frame on the hand,
+    robot_base_frame -> tracking_base_frame on the base (eye_on_base)."""
+    base, effector = (options.parent_frame, "tool0") if _fixed(calibration) else ("base_link", options.parent_frame)
+    return {"robot_base_frame": base, "robot_effector_frame": effector,
             "tracking_base_frame": options.child_frame, "tracking_marker_frame": "",
             "move_group_namespace": "/", "move_group": "manipulator"}
 
@@ -93,9 +101,10 @@ def _easy_handeye_frames(options: ExportOptions) -> dict:
 def easy_handeye(calibration: Calibration, options: ExportOptions) -> str:
     """easy_handeye (ROS 1): ``~/.ros/easy_handeye/<namespace>.yaml``, its HandeyeCalibration.to_dict layout."""
     t, q = _pose(calibration, options)
-    frames = _easy_handeye_frames(options)
+    frames = _easy_handeye_frames(calibration, options)
+    where = "base" if _fixed(calibration) else "hand"
     return (comment_block(describe(calibration, options))
-            + "parameters:\n  namespace: /selfcal_eye_on_hand/\n  eye_on_hand: true\n"
+            + f"parameters:\n  namespace: /selfcal_eye_on_{where}/\n  eye_on_hand: {str(not _fixed(calibration)).lower()}\n"
             + "".join(f"  {k}: '{v}'\n" for k, v in frames.items())
             + "transformation:\n" + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("x", "y", "z"), t))
             + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("qx", "qy", "qz", "qw"), q)))
@@ -104,9 +113,10 @@ def easy_handeye(calibration: Calibration, options: ExportOptions) -> str:
 def easy_handeye2(calibration: Calibration, options: ExportOptions) -> str:
     """easy_handeye2 (ROS 2): ``~/.ros2/easy_handeye2/calibrations/<name>.calib``."""
     t, q = _pose(calibration, options)
-    frames = _easy_handeye_frames(options)
+    frames = _easy_handeye_frames(calibration, options)
+    kind = "eye_on_base" if _fixed(calibration) else "eye_in_hand"
     return (comment_block(describe(calibration, options))
-            + "parameters:\n  name: selfcal\n  calibration_type: eye_in_hand\n"
+            + f"parameters:\n  name: selfcal\n  calibration_type: {kind}\n"
             + "".join(f"  {k}: '{frames[k]}'\n" for k in ("robot_base_frame", "robot_effector_frame",
                                                           "tracking_base_frame", "tracking_marker_frame"))
             + "  freehand_robot_movement: true\n  move_group_namespace: /\n  move_group: manipulator\n"
@@ -118,7 +128,8 @@ def moveit(calibration: Calibration, options: ExportOptions) -> str:
     arguments = _ros2_arguments(*_pose(calibration, options), options)
     listed = "".join(f"                {a!r},\n".replace("'", '"') for a in arguments)
     return (f'""" Static transform publisher of a selfcal hand-eye calibration """\n'
-            f'""" EYE-IN-HAND: {options.parent_frame} -> {options.child_frame} """\n'
+            f'""" {"EYE-TO-HAND" if _fixed(calibration) else "EYE-IN-HAND"}: {options.parent_frame} -> '
+            f'{options.child_frame} """\n'
             + comment_block(describe(calibration, options))
             + "from launch import LaunchDescription\nfrom launch_ros.actions import Node\n\n\n"
             + "def generate_launch_description() -> LaunchDescription:\n    nodes = [\n        Node(\n"

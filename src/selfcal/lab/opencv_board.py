@@ -3,7 +3,9 @@
 This is what selfcal's users run today, and the reference that real-data tests compare against. Its
 result is converted to selfcal's names at this edge: OpenCV's ``R_gripper2base, t_gripper2base`` is our
 ``T_base_flange``, ``R_target2cam, t_target2cam`` is ``T_camera_board``, and the returned
-``R_cam2gripper, t_cam2gripper`` is ``T_flange_camera``.
+``R_cam2gripper, t_cam2gripper`` is ``T_flange_camera``. Eye-to-hand (the board on the gripper, the camera
+fixed), as OpenCV documents it: the inverted poses ``R_base2gripper, t_base2gripper`` go in the place of
+``R_gripper2base, t_gripper2base`` and the result is ``R_cam2base, t_cam2base`` = ``T_base_camera``.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import DegenerateError
-from selfcal.geometry import make_transform
+from selfcal.geometry import invert_transform, make_transform
 
 HAND_EYE_METHODS = {
     "tsai": cv2.CALIB_HAND_EYE_TSAI,
@@ -42,7 +44,7 @@ class BoardCalibration:
     T_camera_board : numpy.ndarray, shape (S, 4, 4)
         Board pose at each used station.
     T_flange_camera : dict of str to numpy.ndarray or None
-        Hand-eye result of each OpenCV method (None where it failed).
+        Hand-eye result of each OpenCV method (None where it failed); ``T_base_camera`` with ``eye_to_hand``.
     stations : list of int
         Indices of the stations used (those where the board was found).
     """
@@ -57,7 +59,7 @@ class BoardCalibration:
 
 def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_base_flange: np.ndarray,
                          image_size: tuple[int, int], *, min_corners: int = 6, flags: int = 0,
-                         board_poses_by_pnp: bool = False) -> BoardCalibration:
+                         board_poses_by_pnp: bool = False, eye_to_hand: bool = False) -> BoardCalibration:
     """Run OpenCV's board pipeline: ``calibrateCamera``, then ``calibrateHandEye`` with each of its methods.
 
     Parameters
@@ -76,6 +78,9 @@ def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_ba
     board_poses_by_pnp : bool
         Take the board poses from ``solvePnP`` with the calibrated camera (as a user with a calibrated
         camera does) instead of ``calibrateCamera``'s own extrinsics.
+    eye_to_hand : bool
+        The camera is fixed and the board is on the gripper: ``calibrateHandEye`` gets the inverted poses and
+        returns ``T_base_camera``.
 
     Returns
     -------
@@ -97,9 +102,11 @@ def calibrate_with_board(corners_px: np.ndarray, object_points: np.ndarray, T_ba
         rvecs, tvecs = zip(*(cv2.solvePnP(board, image, K, distortion)[1:]
                              for board, image in zip(board_points, image_points)))
     T_camera_board = np.array([make_transform(cv2.Rodrigues(r)[0], np.ravel(t)) for r, t in zip(rvecs, tvecs)])
-    # OpenCV's names at this edge: gripper2base is T_base_flange, target2cam is T_camera_board.
-    R_gripper2base = [T[:3, :3] for T in T_base_flange[stations]]
-    t_gripper2base = [T[:3, 3].reshape(3, 1) for T in T_base_flange[stations]]
+    # OpenCV's names at this edge: gripper2base is T_base_flange, target2cam is T_camera_board; eye-to-hand
+    # passes base2gripper = T_flange_base in their place.
+    poses = invert_transform(T_base_flange[stations]) if eye_to_hand else T_base_flange[stations]
+    R_gripper2base = [T[:3, :3] for T in poses]
+    t_gripper2base = [T[:3, 3].reshape(3, 1) for T in poses]
     R_target2cam = [T[:3, :3] for T in T_camera_board]
     t_target2cam = [T[:3, 3].reshape(3, 1) for T in T_camera_board]
     results = {}

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 from selfcal.report.observations import Observations  # noqa: E402
 from selfcal.result import Calibration  # noqa: E402
-from selfcal.session import Session  # noqa: E402
+from selfcal.session import Session, Setup  # noqa: E402
 
 
 def _save(figure, path: Path) -> Path:
@@ -63,29 +63,40 @@ def _axes_lines(axes, T: np.ndarray, length: float, width: float = 1.5) -> None:
 
 
 def scene_sketch(session: Session, calibration: Calibration, path: Path) -> Path:
-    """The flange at every station (small axes), the camera at every station (its optical axis), the scene
-    points, in the base frame; and the camera frame on the flange at the reference, larger."""
+    """In the base frame: the flange at every station (small axes) and the points; the camera at every station
+    (its optical axis) and, larger, the reference flange and camera frames joined by the hand-eye. For a fixed
+    camera (eye-to-hand): the marks at every station, the one camera, and the base origin joined to it."""
     T_base_flange = session.T_base_flange
-    T_base_camera = T_base_flange @ calibration.T_flange_camera
-    flange, cameras = T_base_flange[:, :3, 3], T_base_camera[:, :3, 3]
-    points = calibration.points_base if calibration.points_base is not None else np.zeros((0, 3))
+    fixed = calibration.setup == Setup.EYE_TO_HAND
+    points = calibration.points_scene if calibration.points_scene is not None else np.zeros((0, 3))
     points = points[np.all(np.isfinite(points), axis=1)]
-    everything = np.vstack([flange, cameras, points])
+    if fixed:
+        T_base_camera = calibration.T_mount_camera[None]
+        points = (T_base_flange[:, None, :3, :3] @ points[None, :, :, None])[..., 0].reshape(-1, 3) \
+            + np.repeat(T_base_flange[:, :3, 3], len(points), axis=0)
+        anchor = np.zeros(3)
+    else:
+        T_base_camera = T_base_flange @ calibration.T_mount_camera
+    flange, cameras = T_base_flange[:, :3, 3], T_base_camera[:, :3, 3]
+    reference = session.reference_index
+    everything = np.vstack([flange, cameras, points] + ([anchor[None]] if fixed else []))
     extent = np.ptp(everything, axis=0).max() or 1.0
     figure = plt.figure(figsize=(6.4, 5.2))
     axes = figure.add_subplot(projection="3d")
     for T in T_base_flange:
         _axes_lines(axes, T, 0.05 * extent, 1.0)
-    axes.scatter(*cameras.T, color="k", s=10, label="camera at each station")
+    axes.scatter(*cameras.T, color="k", s=10, label="the fixed camera" if fixed else "camera at each station")
     for T in T_base_camera:
         axes.plot(*np.column_stack([T[:3, 3], T[:3, 3] + 0.12 * extent * T[:3, 2]]), color="0.4", linewidth=0.8)
     if len(points):
-        axes.scatter(*points.T, color="tab:orange", s=14, label="scene points")
-    reference = session.reference_index
+        axes.scatter(*points.T, color="tab:orange", s=14 if not fixed else 6,
+                     label="marks on the gripper at each station" if fixed else "scene points")
     _axes_lines(axes, T_base_flange[reference], 0.12 * extent, 2.5)
-    _axes_lines(axes, T_base_camera[reference], 0.12 * extent, 2.5)
-    axes.plot(*np.column_stack([flange[reference], cameras[reference]]), color="k", linewidth=2,
-              label="flange to camera (hand-eye)")
+    camera = T_base_camera[0 if fixed else reference]
+    _axes_lines(axes, camera, 0.12 * extent, 2.5)
+    start = anchor if fixed else flange[reference]
+    axes.plot(*np.column_stack([start, camera[:3, 3]]), color="k", linewidth=2,
+              label="base to camera (hand-eye)" if fixed else "flange to camera (hand-eye)")
     centre, half = (everything.max(axis=0) + everything.min(axis=0)) / 2, extent / 2
     axes.set_xlim(centre[0] - half, centre[0] + half)
     axes.set_ylim(centre[1] - half, centre[1] + half)

@@ -10,7 +10,7 @@ import numpy as np
 from selfcal.camera import project
 from selfcal.geometry import invert_transform
 from selfcal.result import Calibration
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 
 
 @dataclass(frozen=True)
@@ -48,12 +48,14 @@ def observations_of(session: Session, calibration: Calibration) -> Observations:
     """The observations of ``session`` and their reprojections through ``calibration``."""
     pixels = session.points_px
     station, point = np.nonzero(np.all(np.isfinite(pixels), axis=2))
-    points_base = calibration.points_base
-    if points_base is None or len(points_base) != session.n_points:
-        points_base = np.full((session.n_points, 3), np.nan)
-    T_camera_base = invert_transform(session.T_base_flange @ calibration.T_flange_camera)
-    predicted = project(calibration.K, calibration.distortion, T_camera_base, np.nan_to_num(points_base))
-    predicted[:, ~np.all(np.isfinite(points_base), axis=1)] = np.nan
+    points = calibration.points_scene
+    if points is None or len(points) != session.n_points:
+        points = np.full((session.n_points, 3), np.nan)
+    # eye-to-hand through its mirrored session: T_camera_flange = inv(inv(T_base_flange) @ T_base_camera)
+    poses = session.mirrored().T_base_flange if session.setup == Setup.EYE_TO_HAND else session.T_base_flange
+    T_camera_scene = invert_transform(poses @ calibration.T_mount_camera)
+    predicted = project(calibration.K, calibration.distortion, T_camera_scene, np.nan_to_num(points))
+    predicted[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
     out = {(o.station, o.point) for o in (calibration.fit.outliers if calibration.fit else ())}
     left_out = np.array([(session.names[s], session.point_names[k]) in out for s, k in zip(station, point)], bool)
     return Observations(station, point, pixels[station, point], predicted[station, point], left_out)

@@ -59,9 +59,9 @@ def _parameters(calibration: Calibration, unit: str) -> str:
     rows = [[name, _g(getattr(i, name), 8), _g(std.get(name), 3), "px"] for name in ("fu", "fv", "skew", "u0", "v0")]
     for name in calibration.distortion.model.names:
         rows.append([name, _g(getattr(calibration.distortion, name), 6), _g(std.get(name), 3), ""])
-    T = calibration.T_flange_camera
+    T, mount = calibration.T_mount_camera, calibration.mount_frame
     for axis, value in zip("xyz", T[:3, 3]):
-        rows.append([f"hand-eye translation {axis} (flange axes)", _g(value, 7), _g(std.get(f"translation_{axis}"), 3),
+        rows.append([f"hand-eye translation {axis} ({mount} axes)", _g(value, 7), _g(std.get(f"translation_{axis}"), 3),
                      unit])
     rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
     for axis, value in zip("xyz", rotvec):
@@ -69,7 +69,7 @@ def _parameters(calibration: Calibration, unit: str) -> str:
                      + " (about the camera's " + axis + ")", "deg"])
     q = transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
     return (_table(["parameter", "value", "standard error", "unit"], rows)
-            + f"<p>T_flange_camera (p_flange = T p_camera): quaternion x y z w = {', '.join(f'{v:.6f}' for v in q)}; "
+            + f"<p>T_{mount}_camera (p_{mount} = T p_camera): quaternion x y z w = {', '.join(f'{v:.6f}' for v in q)}; "
               "the camera frame is the optical frame (z forward, x right, y down).</p>")
 
 
@@ -145,7 +145,8 @@ def render_page(session: Session, calibration: Calibration, observations: Observ
     else:
         parts.append(f"<p class='note'>{_e(overlay_note or 'The session names no images.')}</p>")
     if "scene" in figures:
-        parts.append("<h2>Stations, points and the camera on the flange</h2>"
+        parts.append("<h2>Stations, points and the camera " + ("in the cell" if calibration.mount_frame == "base"
+                                                               else "on the flange") + "</h2>"
                      f'<figure><img src="{_e(figures["scene"])}" alt="3-D sketch of stations, points and camera">'
                      "<figcaption>the reference station's flange and camera frames drawn larger</figcaption></figure>")
     parts.append(_plan(plan, calibration))

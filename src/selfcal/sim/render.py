@@ -136,6 +136,20 @@ def board_card(T_base_card: np.ndarray, cols: int, rows: int, square_mm: float) 
     return Card(T_base_card, size, texture), points
 
 
+def board_on_points(world: World, cols: int, rows: int, square_mm: float) -> tuple[Card, np.ndarray]:
+    """A chessboard centred on the world's points, facing the reference camera (its x along the camera's x),
+    and its inner corners ``(cols * rows, 3)``, both in the world's base frame (the flange frame of a mirrored
+    eye-to-hand world: a board on the gripper where the marks are)."""
+    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
+    centre = world.points_base.mean(axis=0)
+    T = _look_at(centre, T_base_camera[:3, 3] - centre, -T_base_camera[:3, 1])
+    if T[:3, 0] @ T_base_camera[:3, 0] < 0:
+        T[:3, :2] *= -1
+    width, height = (cols + 2) * square_mm, (rows + 2) * square_mm  # chessboard_texture's card, half-square margins
+    T[:3, 3] = centre - T[:3, :2] @ np.array([width / 2, height / 2])
+    return board_card(T, cols, rows, square_mm)
+
+
 def background_card(world: World, rng: np.random.Generator, *, distance_factor: float = 1.6,
                     size_factor: float = 3.0, texels: int = 1024) -> Card:
     """A large card with a smooth random texture behind the scene, facing the reference camera.
@@ -180,6 +194,10 @@ def background_texture(shape: tuple[int, int], rng: np.random.Generator, *, cont
     return np.clip(0.5 + contrast * texture, 0, 1)
 
 
+#: The coarse ray grid of a card's footprint search.
+FOOTPRINT_STEP = 8
+
+
 class Renderer:
     """Renders cards for one camera (intrinsics, distortion, image size) at any camera pose."""
 
@@ -204,17 +222,23 @@ class Renderer:
         p = (T_camera_base @ card.T_base_card @ corners.T).T[:, :3]
         if np.any(p[:, 2] <= 0):
             return slice(None), slice(None)  # the card crosses the camera plane: test every ray
-        x, y = self.rays[..., 0], self.rays[..., 1]
         xy = p[:, :2] / p[:, 2:3]
         # The rays are monotonic in x along rows and in y along columns for ordinary lenses.
         margin = 0.02 * (xy.max(axis=0) - xy.min(axis=0)).max() + 1e-6
         lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
-        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
-        rows, cols = np.any(inside, axis=1), np.any(inside, axis=0)
-        if not rows.any():
-            return None
-        r, c = np.flatnonzero(rows), np.flatnonzero(cols)
-        return slice(r[0], r[-1] + 1), slice(c[0], c[-1] + 1)
+        # Searched on every FOOTPRINT_STEP-th ray first (a ninth of the work of a full search per card), widened by
+        # one step; a card between the coarse rays is searched on all of them.
+        step = FOOTPRINT_STEP
+        for stride in (step, 1):
+            rays = self.rays[::stride, ::stride]
+            x, y = rays[..., 0], rays[..., 1]
+            inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+            rows, cols = np.any(inside, axis=1), np.any(inside, axis=0)
+            if rows.any():
+                r, c = np.flatnonzero(rows) * stride, np.flatnonzero(cols) * stride
+                pad = stride if stride > 1 else 0
+                return (slice(max(r[0] - pad, 0), r[-1] + pad + 1), slice(max(c[0] - pad, 0), c[-1] + pad + 1))
+        return None
 
     def render(self, cards: list[Card], T_base_camera: np.ndarray, *, blur_px: float = 0.0,
                noise: float = 0.0, background: np.ndarray | float = 0.5,

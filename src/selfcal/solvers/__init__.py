@@ -88,6 +88,6 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
 
 
 #: How the motion words of a refusal read for an eye-to-hand session (docs/conventions.md).
-EYE_TO_HAND_TERMS = ("eye-to-hand: a pure translation is one of the flange, as for eye-in-hand; a pure rotation is "
-                     "a rotation of the flange about the robot base's origin; any other rotation of the flange "
-                     "counts as a rotating motion")
+EYE_TO_HAND_TERMS = ("eye-to-hand: a pure translation is one of the flange, as for eye-in-hand; any rotation of the "
+                     "flange counts as a rotating motion; a pure rotation is a rotation of the flange about the robot "
+                     "base's origin")

@@ -10,6 +10,10 @@ a Huber loss (:data:`HUBER_PX`) in the model. The lowest RMS wins; the finalists
 the same calibration (rotation within 0.5 deg, fu within 1 %) count as agreeing, and the RMS of the best
 distinct one against the winner's is the gap: below :data:`AMBIGUOUS_GAP` the global optimum is not
 certain, and the verdict says so.
+
+A fixed camera (the mirrored session of an eye-to-hand one) is nowhere near the base origin where those
+candidates put it; :mod:`selfcal.solvers.fixed_camera_start` adds a candidate per field of view resected from
+the marks.
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
-from selfcal.geometry import make_transform, rotation_difference_deg
+from selfcal.geometry import invert_transform, make_transform, rotation_difference_deg
 from selfcal.session import Session
+from selfcal.solvers.fixed_camera_start import fixed_camera_candidates
 from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.options import Loss
 from selfcal.solvers.robust import fit_reprojection
@@ -142,12 +147,15 @@ def global_start(session: Session) -> GlobalStart:
     points_px = session.points_px[:, chosen]
     observations = Observations.from_points(points_px, session.T_base_flange)
     width, height = _image_size(session)
-    starts = []
+    starts, cameras = [], []
     for fov in FIELDS_OF_VIEW:
         f = width / 2 / np.tan(np.radians(fov) / 2)
         K = np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
+        cameras.append(K)
         for R in axis_aligned_rotations():
             starts.append((K, make_transform(R, np.zeros(3))))
+    if session.poses_inverted:  # a fixed camera: resected from the marks (its mount is T_base_camera)
+        starts += fixed_camera_candidates(invert_transform(session.T_base_flange), points_px, cameras)
     screened = []
     for K, T in starts:
         model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0), observations, T[:3, :3])

@@ -1,0 +1,77 @@
+"""Start candidates for a fixed camera (eye-to-hand) without pure translations: an affine resection.
+
+The global start's candidates put the camera at the flange origin of the mirrored session, which for a fixed
+camera is the robot base's origin, metres from where it is. But the marks on the gripper are at known places
+up to their offsets: ``p_base = t_j + Q_j o_k`` at station ``j`` (``T_base_flange_j = [Q_j, t_j]``), with
+``o_k`` mark ``k``'s position in the flange frame. A fixed camera far from the gripper against the gripper's
+size is nearly affine, ``x_jk = A p_base + b``, and with the lifted unknowns ``N_k = A ⊗ o_k`` the model
+
+    x_jk = A t_j + b + N_k vec(Q_j)
+
+is linear: each image coordinate is one least-squares problem in ``A``'s row, ``b`` and every mark's
+``N_k`` row. The nearest scaled orthonormal rows to ``A`` give the camera's rotation and ``f / depth``; each
+field of view of the global start then gives the depth, and the camera is placed so that the marks' centre
+projects where it is seen. These candidates are screened with the global start's own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from selfcal.geometry import make_transform
+
+#: Fewest stations at which a mark is seen for it to enter the resection (its ``N_k`` row has 9 unknowns).
+MIN_STATIONS_PER_MARK = 10
+
+
+def affine_resection(T_base_flange: np.ndarray, points_px: np.ndarray):
+    """The affine camera of marks on the flange: ``(R_camera_base (3, 3), scale f/depth, centre (3,), pixel (2,))``,
+    the marks' mean position in the base frame and its mean pixel; None when too few marks are seen enough.
+
+    Parameters
+    ----------
+    T_base_flange : numpy.ndarray, shape (S, 4, 4)
+        The recorded flange poses (not inverted).
+    points_px : numpy.ndarray, shape (S, N, 2)
+        The marks' pixels, NaN where not seen.
+    """
+    seen = np.all(np.isfinite(points_px), axis=2)
+    marks = np.flatnonzero(seen.sum(axis=0) >= MIN_STATIONS_PER_MARK)
+    if len(marks) == 0:
+        return None
+    station, column = np.nonzero(seen[:, marks])
+    x = points_px[:, marks][station, column]
+    t, Q = T_base_flange[station, :3, 3], T_base_flange[station, :3, :3].reshape(-1, 9)
+    shift = t.mean(axis=0)
+    design = np.zeros((len(station), 4 + 9 * len(marks)))
+    design[:, :3], design[:, 3] = t - shift, 1.0
+    for k in range(len(marks)):
+        design[column == k, 4 + 9 * k:13 + 9 * k] = Q[column == k]
+    solution, *_ = np.linalg.lstsq(design, x, rcond=None)  # (4 + 9K, 2): the u and v problems side by side
+    A = solution[:3].T
+    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+    rows = U @ Vt  # the nearest orthonormal rows
+    scale = float(sigma.mean())
+    if not np.isfinite(scale) or scale <= 0 or sigma[1] < 0.2 * sigma[0]:
+        return None  # not a camera: the data do not determine an affine view
+    R = np.vstack([rows, np.cross(rows[0], rows[1])])
+    offsets = np.array([(solution[4 + 9 * k:13 + 9 * k].T.reshape(2, 3, 3) * A[:, :, None]).sum(axis=(0, 1))
+                        / (A ** 2).sum() for k in range(len(marks))])  # N_k = A ⊗ o_k, so o_k = sum(A * N_k) / |A|^2
+    centre = (t + np.einsum("mij,mj->mi", T_base_flange[station, :3, :3], offsets[column])).mean(axis=0)
+    return R, scale, centre, x.mean(axis=0)
+
+
+def fixed_camera_candidates(T_base_flange: np.ndarray, points_px: np.ndarray,
+                            cameras: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(K, T_base_camera)`` for every camera matrix in ``cameras`` (the global start's fields of view), from
+    :func:`affine_resection`; empty when it finds no affine view."""
+    resection = affine_resection(T_base_flange, points_px)
+    if resection is None:
+        return []
+    R, scale, centre, pixel = resection
+    out = []
+    for K in cameras:
+        depth = K[0, 0] / scale
+        in_camera = np.array([(pixel[0] - K[0, 2]) * depth / K[0, 0], (pixel[1] - K[1, 2]) * depth / K[1, 1], depth])
+        out.append((K, make_transform(R.T, centre - R.T @ in_camera)))
+    return out
