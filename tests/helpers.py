@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import csv
 import importlib.util
+import json
 import os
 import re
 import shlex
@@ -13,7 +14,8 @@ from pathlib import Path
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
-from selfcal.geometry import VENDOR_ALIASES, transform_to_pose
+from selfcal.geometry import VENDOR_ALIASES, rotation_difference_deg, transform_to_pose
+from selfcal.io.result_file import result_from_dict
 from selfcal.io.pose_files import csv_columns
 from selfcal.motions import MotionPlan
 from selfcal.session import Session, Station
@@ -185,3 +187,19 @@ def write_pose_csv(path, poses, convention, names=None, degrees=True):
         writer.writerow((["image"] if names else []) + columns)
         for i, T in enumerate(poses):
             writer.writerow(([names[i]] if names else []) + transform_to_pose(T, convention, degrees=degrees))
+
+
+def assert_near_truth(result: dict, truth_path: Path, k: float = 3.0) -> None:
+    """A result's intrinsics, hand-eye translation (per axis) and rotation within ``k`` standard errors of a
+    simulation's truth file (eye-in-hand or eye-to-hand)."""
+    truth = json.loads(truth_path.read_text())
+    calibration = result_from_dict(result)
+    std = calibration.uncertainty.std
+    for name in ("fu", "fv", "u0", "v0"):
+        assert abs(getattr(calibration.intrinsics, name) - truth["intrinsics"][name]) < k * std[name], name
+    T_truth = np.array(truth["T_base_camera" if truth.get("setup") == "eye-to-hand" else "T_flange_camera"])
+    translation = calibration.T_mount_camera[:3, 3] - T_truth[:3, 3]
+    for axis, error in zip("xyz", translation):
+        assert abs(error) < k * std[f"translation_{axis}"], axis
+    assert rotation_difference_deg(calibration.T_mount_camera[:3, :3], T_truth[:3, :3]) < k * max(
+        std[f"rotation_{a}_deg"] for a in "xyz") * np.sqrt(3)

@@ -9,25 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import run_cli
-from selfcal.geometry import rotation_difference_deg
-from selfcal.io.result_file import result_from_dict
+from helpers import assert_near_truth, run_cli
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-
-
-def assert_near_truth(result: dict, truth_path: Path, k: float = 3.0) -> None:
-    truth = json.loads(truth_path.read_text())
-    calibration = result_from_dict(result)
-    std = calibration.uncertainty.std
-    for name in ("fu", "fv", "u0", "v0"):
-        assert abs(getattr(calibration.intrinsics, name) - truth["intrinsics"][name]) < k * std[name], name
-    T_truth = np.array(truth["T_flange_camera"])
-    translation = calibration.T_flange_camera[:3, 3] - T_truth[:3, 3]
-    for axis, error in zip("xyz", translation):
-        assert abs(error) < k * std[f"translation_{axis}"], axis
-    assert rotation_difference_deg(calibration.T_flange_camera[:3, :3], T_truth[:3, :3]) < k * max(
-        std[f"rotation_{a}_deg"] for a in "xyz") * np.sqrt(3)
 
 
 def test_the_example_session_solves_good():

@@ -26,6 +26,7 @@ from selfcal.exports import FORMATS, ExportOptions, export
 from selfcal.geometry import make_transform
 from selfcal.io.pose_files import read_pose_csv
 from selfcal.io.result_file import load_result, result_to_dict, save_result
+from selfcal.session import Setup
 from selfcal.result import Calibration, Uncertainty, Verdict
 
 SYSTEM_PYTHON = Path("/usr/bin/python3")
@@ -54,7 +55,7 @@ def calibration():
 
 
 def T_metres(calibration: Calibration) -> np.ndarray:
-    T = calibration.T_flange_camera.copy()
+    T = calibration.T_mount_camera.copy()
     T[:3, 3] /= 1000.0
     return T
 
@@ -439,3 +440,51 @@ def test_a_poor_calibration_is_exported_with_a_note(tmp_path):
     code, out, err = run_cli("export", path, "--to", "urdf")
     assert code == 0 and "<!-- verdict: poor (fu is known to 2 %) -->" in out
     assert "verdict is poor (fu is known to 2 %); exported, and said so in the file" in err
+
+
+@pytest.fixture()
+def fixed_camera(calibration):
+    """The same numbers as an eye-to-hand calibration: T_mount_camera is then T_base_camera."""
+    return replace(calibration, setup=Setup.EYE_TO_HAND,
+                   T_mount_camera=calibration.T_mount_camera @ make_transform(np.eye(3), [0.0, 0.0, 1500.0]))
+
+
+@pytest.mark.needs_cv2
+def test_an_eye_to_hand_opencv_yaml_holds_cam2base(tmp_path, fixed_camera):
+    """cv2.calibrateHandEye's eye-to-hand output names (its documentation: the inverted gripper poses in,
+    R_cam2base and t_cam2base out)."""
+    import cv2
+
+    path = tmp_path / "camera.yaml"
+    path.write_text(export(fixed_camera, "opencv-yaml"))
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    np.testing.assert_allclose(storage.getNode("R_cam2base").mat(), fixed_camera.T_base_camera[:3, :3], atol=1e-11)
+    np.testing.assert_allclose(storage.getNode("t_cam2base").mat().ravel(), fixed_camera.T_base_camera[:3, 3],
+                               rtol=1e-11)
+    assert storage.getNode("R_cam2gripper").empty()
+
+
+def test_eye_to_hand_ros_exports_hang_the_camera_on_the_base(fixed_camera):
+    tf_data = yaml.safe_load(export(fixed_camera, "ros-tf"))
+    assert tf_data["header"]["frame_id"] == "base_link"
+    t, q = tf_data["transform"]["translation"], tf_data["transform"]["rotation"]
+    T = make_transform(quaternion_to_matrix_xyzw([q["x"], q["y"], q["z"], q["w"]]), [t["x"], t["y"], t["z"]])
+    np.testing.assert_allclose(T, T_metres(fixed_camera), atol=1e-10)
+    assert abs(T[2, 3] - fixed_camera.T_base_camera[2, 3] / 1000) < 1e-12
+    np.testing.assert_allclose(urdf_transform(export(fixed_camera, "urdf"), "base_link", "camera_optical_frame"),
+                               T_metres(fixed_camera), atol=1e-10)
+    handeye = yaml.safe_load(export(fixed_camera, "easy-handeye"))["parameters"]
+    assert handeye["eye_on_hand"] is False and handeye["namespace"] == "/selfcal_eye_on_base/"
+    assert (handeye["robot_base_frame"], handeye["robot_effector_frame"]) == ("base_link", "tool0")
+    handeye2 = yaml.safe_load(export(fixed_camera, "easy-handeye2"))
+    assert handeye2["parameters"]["calibration_type"] == "eye_on_base"
+    assert key_tree(handeye2) == key_tree(yaml.safe_load(export(make_calibration(), "easy-handeye2")))
+    launch = export(fixed_camera, "moveit")
+    assert '""" EYE-TO-HAND: base_link -> camera_optical_frame """' in launch
+    keywords = {k.arg: k.value for node in ast.walk(ast.parse(launch)) if isinstance(node, ast.Call)
+                and getattr(node.func, "id", "") == "Node" for k in node.keywords}
+    parent, child, T = ros2_static_transform(ast.literal_eval(keywords["arguments"]))
+    assert parent == "base_link"
+    np.testing.assert_allclose(T, T_metres(fixed_camera), atol=1e-10)
+    assert "the transform below is its pose in the robot's base frame" in export(fixed_camera, "mrcal")
+    assert "along the base frame's x y z" in export(fixed_camera, "ros-tf")
