@@ -223,3 +223,29 @@ def test_the_affine_resection_places_the_fixed_camera_near_the_truth():
         assert np.linalg.norm(T[:3, 3] - world.T_base_camera[:3, 3]) < 0.15 * distance
         angle = Rotation.from_matrix(T[:3, :3].T @ world.T_base_camera[:3, :3]).magnitude()
         assert np.degrees(angle) < 10
+
+
+def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
+    """``selfcal plan --check`` of an eye-to-hand session, the guesses at the truth, prints the Cramér-Rao bound of
+    the mirrored world (the marks in the camera frame at the reference station, --mount-guess T_base_camera)."""
+    from selfcal.geometry import transform_to_pose
+    from selfcal.lab.montecarlo import world_bound
+
+    world = gripper_world()
+    path = tmp_path / "gripper.yaml"
+    write_session(world.to_session(), path)
+    code, _, err = run_cli("plan", "--check", path)
+    assert code == 2 and "an eye-to-hand session brings no guesses; give --intrinsics-guess" in err
+    marks = np.column_stack([world.points_flange, np.ones(len(world.points_flange))])
+    points_camera = (invert_transform(world.T_base_camera) @ world.T_base_flange[0] @ marks.T).T[:, :3]
+    code, out, err = run_cli(
+        "plan", "--check", path, "--intrinsics-guess", ",".join(f"{v:.12g}" for v in world.K[[0, 1, 0, 1], [0, 1, 2, 2]]),
+        "--mount-guess", "xyz_rotvec:" + ",".join(f"{v:.12g}" for v in transform_to_pose(world.T_base_camera,
+                                                                                          "xyz_rotvec", degrees=True)),
+        "--points-camera", ";".join(",".join(f"{v:.12g}" for v in p) for p in points_camera))
+    assert code == 0, err
+    bound = world_bound(world.mirrored(), image_noise_px=0.5, skew=False)
+    printed = {line.split()[0]: float(line.split("+-")[1].split()[0]) for line in out.splitlines() if "+-" in line}
+    for name in ("fu", "fv", "u0", "v0", "rotation_deg", "translation"):
+        assert printed[name] == pytest.approx(bound[name], rel=5e-3), name
+    assert "eye-to-hand: the prediction is of the poses given" in out

@@ -3,6 +3,7 @@ a pose list the user already has."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -12,6 +13,7 @@ from selfcal.camera import DISTORTION_MODELS, Distortion
 from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_pose_option, parse_prior_intrinsics,
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
+from selfcal.session import Setup
 from selfcal.geometry import transform_to_pose
 from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
 from selfcal.io.pose_files import pose_csv_text
@@ -110,7 +112,8 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
 @click.option("--intrinsics-guess", metavar="FU,FV,U0,V0", help="Guessed intrinsics in pixels.")
 @click.option("--image-size", metavar="W,H", help="Image width and height in pixels.")
 @click.option("--mount-guess", metavar="CONVENTION:VALUES|RESULT.json",
-              help="Guessed T_flange_camera, written as --prior-mount of solve takes it (lengths in --units).")
+              help="Guessed T_flange_camera, written as --prior-mount of solve takes it (lengths in --units); "
+                   "T_base_camera with --check of an eye-to-hand session.")
 @click.option("--points-camera", metavar="X,Y,Z;X,Y,Z",
               help="Guessed scene points in the camera frame at the reference pose (--units), at least two.")
 @click.option("--reference-pose", metavar="CONVENTION:VALUES",
@@ -159,7 +162,8 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
          skew, distortion, target_std, max_stations, seed, out, csv_path, check_path):
     """Plan the robot's stations before it moves: every point kept in view (also when the guesses are wrong
     by 10 % in focal length, 5 deg in mount rotation and 20 % in depth), no degenerate motion, and the
-    accuracy predicted (Cramér-Rao bound at --pixel-noise).
+    accuracy predicted (Cramér-Rao bound at --pixel-noise). Plans are for a camera on the flange; --check also
+    predicts the poses of an eye-to-hand session (guesses: --mount-guess is then T_base_camera).
 
     Exit code 0; 1 when --target-std is not met within --max-stations (the best plan is written all the same);
     2 on bad input.
@@ -227,6 +231,9 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
 def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, seed: int, given: dict) -> None:
     planned: PlanFile = load_plan(path)
     session = planned.session
+    fixed = session.setup == Setup.EYE_TO_HAND
+    if fixed:  # predicted as the mirrored session, the robot's noise on the recorded poses
+        session, spec = session.mirrored(), replace(spec, inverted_poses=True)
     unit = session.length_unit
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], unit)
@@ -236,6 +243,9 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
         guesses = _guesses(given["intrinsics"], given["image_size"] or ",".join(map(str, session.image_size)),
                            given["mount"], given["points"], session.stations[session.reference_index].T_base_flange,
                            unit, given["angle_unit"], Distortion())
+    elif fixed:
+        raise InputError(f"{path}: an eye-to-hand session brings no guesses; give --intrinsics-guess, --mount-guess "
+                         "(T_base_camera) and --points-camera (the marks in the camera frame at the reference station)")
     else:
         guesses = planned.guesses()
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
@@ -249,7 +259,10 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
     click.echo(f"weakest directions (unit vectors, each parameter over its target {target_std or DEFAULT_TARGET}):")
     for direction in found.weak:
         click.echo(f"  {direction.describe()}")
-    if found.best_motion is not None:
+    if fixed:
+        click.echo("(eye-to-hand: the prediction is of the poses given; selfcal plan suggests and designs motions for "
+                   "a camera on the flange only)")
+    elif found.best_motion is not None:
         best = found.best_motion.copy()
         best[:3, 3] = mm_to_length(best[:3, 3], unit)
         pose = ",".join(f"{v:.6g}" for v in transform_to_pose(best, "xyz_quat_wxyz", degrees=True))

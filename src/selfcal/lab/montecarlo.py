@@ -164,7 +164,9 @@ def simulate_trials(world: World, *, methods: dict, trials: int, rng: np.random.
 
 
 def world_bound(world: World, *, image_noise_px: float, skew: bool = True,
-                robot_noise: tuple[float, float] | None = None) -> dict[str, float]:
-    """The Cramér-Rao bound of a world's geometry for every quantity (robot noise in mm and radians)."""
+                robot_noise: tuple[float, float] | None = None, inverted_poses: bool = False) -> dict[str, float]:
+    """The Cramér-Rao bound of a world's geometry for every quantity (robot noise in mm and radians); for an
+    eye-to-hand world pass its mirrored world and ``inverted_poses=True``."""
     return bound_of(cramer_rao_bound(world.K, world.T_flange_camera, world.points_base, world.T_base_flange,
-                                     pixel_noise_px=image_noise_px, skew=skew, robot_noise=robot_noise))
+                                     pixel_noise_px=image_noise_px, skew=skew, robot_noise=robot_noise,
+                                     inverted_poses=inverted_poses))
