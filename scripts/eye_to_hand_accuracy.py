@@ -64,7 +64,7 @@ def rendered(renders: int) -> None:
     line("selfcal, 8 marks (refined)", [r[0] for r in rows])
     for method in rows[0][1]:
         line(f"OpenCV board + calibrateHandEye ({method})", [r[1][method] for r in rows if r[1][method] is not None])
-    print(f"selfcal's reported standard errors (mean): position {np.mean([r[2].translation_std for r in rows]):.3g} mm, "
+    print(f"\nselfcal's reported standard errors (mean): position {np.mean([r[2].translation_std for r in rows]):.3g} mm, "
           f"rotation {np.mean([r[2].rotation_std_deg for r in rows]):.3g} deg")
 
 

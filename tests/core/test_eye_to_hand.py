@@ -175,6 +175,17 @@ def test_the_plausibility_checks_follow_the_setup():
     assert judged.verdict == "failed"
     assert any("from the robot's base, implausible for a camera in a robot cell" in r and "millimetres declared as "
                "metres" in r for r in judged.verdict_reasons), judged.verdict_reasons
+    assert any("from the flange, implausible for marks on the gripper" in r for r in judged.verdict_reasons)
+
+
+def test_simulate_eye_to_hand_brings_its_own_scene(tmp_path):
+    code, _, err = run_cli("simulate", "--setup", "eye-to-hand", "--scene", "rich", "--out", tmp_path / "x.yaml")
+    assert code == 2 and "--setup eye-to-hand simulates its own scene" in err
+    code, out, err = run_cli("simulate", "--setup", "eye-to-hand", "--out", tmp_path / "gripper.yaml")
+    assert code == 0 and "21 stations, 8 points" in out
+    truth = json.loads((tmp_path / "gripper.truth.json").read_text())
+    assert truth["setup"] == "eye-to-hand" and "T_base_camera" in truth and "points_flange" in truth
+    assert load_session(tmp_path / "gripper.yaml").setup == Setup.EYE_TO_HAND
 
 
 def test_prior_mount_from_an_eye_to_hand_result_is_its_T_base_camera(tmp_path):
