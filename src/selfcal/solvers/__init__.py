@@ -23,7 +23,8 @@ from selfcal.solvers.screening import solve_refined_screened
 from selfcal.solvers.sun2017 import solve_sun2017
 from selfcal.solvers.verdict import evaluate_residuals, judge
 
-#: Every method by name, each ``(session, plan, options) -> Calibration``.
+#: Every method by name, each ``(session, plan, options) -> Calibration`` of an eye-in-hand session (``calibrate``
+#: hands them an eye-to-hand session mirrored).
 METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined_screened}
 DEFAULT_METHOD = Method.REFINED
 
