@@ -14,6 +14,14 @@ from helpers import assert_near_truth, run_cli
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
+def test_the_eye_to_hand_example_solves_good_near_its_truth():
+    code, out, err = run_cli("solve", EXAMPLES / "gripper.yaml", "--json", "--pixel-noise", "0.3")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["setup"] == "eye-to-hand" and result["verdict"] == "good"
+    assert_near_truth(result, EXAMPLES / "gripper.truth.json")
+
+
 def test_the_example_session_solves_good():
     code, out, err = run_cli("solve", EXAMPLES / "cell.yaml", "--json", "--pixel-noise", "0.3")
     assert code == 0, err
