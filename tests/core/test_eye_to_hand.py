@@ -246,17 +246,67 @@ def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
     path = tmp_path / "gripper.yaml"
     write_session(world.to_session(), path)
     code, _, err = run_cli("plan", "--check", path)
-    assert code == 2 and "an eye-to-hand session brings no guesses; give --intrinsics-guess" in err
-    marks = np.column_stack([world.points_flange, np.ones(len(world.points_flange))])
-    points_camera = (invert_transform(world.T_base_camera) @ world.T_base_flange[0] @ marks.T).T[:, :3]
-    code, out, err = run_cli(
-        "plan", "--check", path, "--intrinsics-guess", ",".join(f"{v:.12g}" for v in world.K[[0, 1, 0, 1], [0, 1, 2, 2]]),
-        "--mount-guess", "xyz_rotvec:" + ",".join(f"{v:.12g}" for v in transform_to_pose(world.T_base_camera,
-                                                                                          "xyz_rotvec", degrees=True)),
-        "--points-camera", ";".join(",".join(f"{v:.12g}" for v in p) for p in points_camera))
+    assert code == 2 and "give the guesses as options (--intrinsics-guess, --mount-guess (T_base_camera)" in err
+    code, out, err = run_cli("plan", "--check", path, *_guess_options(world)[:6])
     assert code == 0, err
     bound = world_bound(world.mirrored(), image_noise_px=0.5, skew=False)
     printed = {line.split()[0]: float(line.split("+-")[1].split()[0]) for line in out.splitlines() if "+-" in line}
     for name in ("fu", "fv", "u0", "v0", "rotation_deg", "translation"):
         assert printed[name] == pytest.approx(bound[name], rel=5e-3), name
-    assert "eye-to-hand: the prediction is of the poses given" in out
+    assert "the motion that would help most" in out
+
+
+def _guess_options(world):
+    """The planner's guess options at the truth of an eye-to-hand world: intrinsics, T_base_camera, the marks in
+    the camera frame at the reference station, and the reference flange pose."""
+    from selfcal.geometry import transform_to_pose
+
+    def pose(T):
+        return "xyz_rotvec:" + ",".join(f"{v:.12g}" for v in transform_to_pose(T, "xyz_rotvec", degrees=True))
+
+    marks = np.column_stack([world.points_flange, np.ones(len(world.points_flange))])
+    points_camera = (invert_transform(world.T_base_camera) @ world.T_base_flange[0] @ marks.T).T[:, :3]
+    return ["--intrinsics-guess", ",".join(f"{v:.12g}" for v in world.K[[0, 1, 0, 1], [0, 1, 2, 2]]),
+            "--mount-guess", pose(world.T_base_camera),
+            "--points-camera", ";".join(",".join(f"{v:.12g}" for v in p) for p in points_camera),
+            "--reference-pose", pose(world.T_base_flange[0])]
+
+
+def test_an_eye_to_hand_plan_keeps_the_marks_in_view_within_the_flanges_bounds_and_predicts_the_fit(tmp_path):
+    from helpers import assert_near_truth
+    from selfcal.geometry import rotation_angle_deg
+    from selfcal.lab.montecarlo import world_bound
+    from selfcal.planning.plan_file import load_plan
+    from selfcal.sim.scenes import plan_world
+
+    world, plan = gripper_world(), tmp_path / "plan.yaml"
+    options = [*_guess_options(world), "--image-size", "1000,1000", "--max-translation", "300", "--max-rotation", "30"]
+    code, _, err = run_cli("plan", "--setup", "eye-to-hand", *options, "--protocol", "sun2017", "--out", plan)
+    assert code == 2 and "rotations of the flange about the robot base's origin" in err
+    code, out, err = run_cli("plan", "--setup", "eye-to-hand", *options, "--stations", "12", "--out", plan)
+    assert code == 0, err
+    planned = load_plan(plan)
+    assert planned.session.setup == Setup.EYE_TO_HAND and "T_base_camera" in planned.plan["guesses"]
+    truth = plan_world(planned)  # the guesses are the truth
+    T = truth.T_base_flange
+    assert np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1).max() <= 300 * (1 + 1e-9)
+    assert np.max(rotation_angle_deg(np.swapaxes(T[:, :3, :3], 1, 2) @ T[0, :3, :3])) <= 30 * (1 + 1e-9)
+    uv = truth.project()
+    assert uv.min() >= 19.5 and uv.max() <= 1000 - 20.5 and np.all(truth.points_camera()[..., 2] > 0)
+    bound = world_bound(truth.mirrored(), image_noise_px=0.5, skew=False)
+    predicted = planned.plan["predicted_std"]
+    for name in ("fu", "rotation_deg", "translation"):
+        assert predicted[name] == pytest.approx(bound[name], rel=1e-6), name
+    session = tmp_path / "planned.yaml"
+    assert run_cli("simulate", "--plan", plan, "--image-noise", "0.5", "--seed", "1", "--out", session)[0] == 0
+    code, out, err = run_cli("solve", session, "--json", "--pixel-noise", "0.5", "--robot-noise", "none")
+    assert code == 0, err
+    result = json.loads(out)
+    assert result["setup"] == "eye-to-hand" and result["verdict"] == "good"
+    scaled = predicted["fu"] * result["fit"]["noise_estimate_px"] / 0.5  # the fit scales by the noise it sees
+    assert result["std_errors"]["fu"] == pytest.approx(scaled, rel=0.02)
+    assert_near_truth(result, tmp_path / "planned.truth.json")
+    code, out, err = run_cli("plan", "--check", plan)
+    assert code == 0 and f"fu             +-{predicted['fu']:.3g} px" in out, err
+    code, _, err = run_cli("plan", "--check", plan, "--setup", "eye-to-hand")
+    assert code == 2 and "with --check the setup is the session's" in err

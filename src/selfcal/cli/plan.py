@@ -14,7 +14,7 @@ from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_po
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
 from selfcal.session import Setup
-from selfcal.geometry import transform_to_pose
+from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
 from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.candidates import Bounds
@@ -77,7 +77,8 @@ def _format_std(std: dict, unit: str, target: Target | None = None) -> list[str]
     return lines
 
 
-def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, names: list[str]) -> dict:
+def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, names: list[str],
+                setup: Setup = Setup.EYE_IN_HAND) -> dict:
     def lengths(std: dict) -> dict:
         return {k: (mm_to_length(v, units) if k.startswith("translation") else v) for k, v in std.items()}
 
@@ -95,7 +96,7 @@ def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, na
         "robust_to": {"focal_length": FOCAL_ERROR, "mount_rotation_deg": MOUNT_ERROR_DEG, "point_depth": DEPTH_ERROR},
         "target_std": {k: (mm_to_length(v, units) if k == "t" else v) for k, v in plan.target.std.items()},
         "target_met": plan.target_met,
-        "guesses": guesses_to_dict(plan.guesses, units),
+        "guesses": guesses_to_dict(plan.guesses, units, setup),
         "kinds": dict(zip(names, plan.design.kinds)),
         "predicted_std": lengths(plan.design.std),
     }
@@ -155,15 +156,18 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
               help="Plan file to write (a selfcal-session/1 file with the poses and a plan block).")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the poses as CSV in --pose-convention, for a robot program.")
+@click.option("--setup", type=click.Choice([str(s) for s in Setup]), default=str(Setup.EYE_IN_HAND), show_default=True,
+              help="eye-to-hand: a camera fixed in the cell and marks on the gripper; --mount-guess is then "
+                   "T_base_camera, --points-camera the marks in the camera frame at --reference-pose.")
 @click.option("--check", "check_path", type=click.Path(dir_okay=False), default=None,
               help="Predict the accuracy of this session's poses instead (guesses from its plan block unless given).")
 def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pose, pose_convention, angle_unit,
          units, stations, protocol, max_translation, max_rotation, workspace, margin, pixel_noise, robot_noise,
-         skew, distortion, target_std, max_stations, seed, out, csv_path, check_path):
+         skew, distortion, target_std, max_stations, seed, setup, out, csv_path, check_path):
     """Plan the robot's stations before it moves: every point kept in view (also when the guesses are wrong
     by 10 % in focal length, 5 deg in mount rotation and 20 % in depth), no degenerate motion, and the
-    accuracy predicted (Cramér-Rao bound at --pixel-noise). Plans are for a camera on the flange; --check also
-    predicts the poses of an eye-to-hand session (guesses: --mount-guess is then T_base_camera).
+    accuracy predicted (Cramér-Rao bound at --pixel-noise). With --setup eye-to-hand the camera is fixed and
+    the marks on the gripper: the bounds hold for the flange, the guessed mount is T_base_camera.
 
     Exit code 0; 1 when --target-std is not met within --max-stations (the best plan is written all the same);
     2 on bad input.
@@ -188,6 +192,8 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
                      robot_noise=None if robot is None else (robot[0], np.radians(robot[1])))
     bounds = _bounds(max_translation, max_rotation, workspace, margin, units)
     if check_path is not None:
+        if ctx.get_parameter_source("setup") not in (None, click.core.ParameterSource.DEFAULT):
+            raise InputError("--setup: with --check the setup is the session's (its field 'setup'); drop --setup")
         _check(check_path, spec, bounds, target_std, seed, dict(intrinsics=intrinsics_guess, image_size=image_size,
                mount=mount_guess, points=points_camera, reference=reference_pose, angle_unit=angle_unit))
         return
@@ -198,12 +204,21 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
     reference_T = parse_pose_option(reference_pose, "--reference-pose", units, angle_unit, result_file=False)
     guesses = _guesses(intrinsics_guess, image_size, mount_guess, points_camera, reference_T, units, angle_unit,
                        Distortion())
+    fixed = setup == Setup.EYE_TO_HAND
+    if fixed:  # planned in the mirrored session; the bounds hold for the robot's (inverted) poses
+        if protocol == "sun2017":
+            raise InputError("--protocol sun2017: its pure rotations would be rotations of the flange about the robot "
+                             "base's origin for a fixed camera; use --protocol free (method refined)")
+        guesses = replace(guesses, T_base_flange_reference=invert_transform(guesses.T_base_flange_reference))
+        bounds, spec = replace(bounds, mirrored=True), replace(spec, inverted_poses=True)
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
     made = make_plan(guesses, bounds, spec, target, protocol=protocol, stations=stations,
                      search_target=target_std is not None, max_stations=max_stations, rng=np.random.default_rng(seed))
     session = made.session(units)
-    write_plan(session, _plan_block(made, spec, units, robot, made.names), out, pose_convention=pose_convention,
-               angle_unit=angle_unit)
+    if fixed:
+        session = replace(session.mirrored(), poses_inverted=False)  # the robot's poses of an eye-to-hand session
+    write_plan(session, _plan_block(made, spec, units, robot, made.names, session.setup), out,
+               pose_convention=pose_convention, angle_unit=angle_unit)
     if csv_path is not None:
         _write_csv(csv_path, made.names, session.T_base_flange, pose_convention, angle_unit)
     kinds = made.design.kinds
@@ -232,8 +247,9 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
     planned: PlanFile = load_plan(path)
     session = planned.session
     fixed = session.setup == Setup.EYE_TO_HAND
-    if fixed:  # predicted as the mirrored session, the robot's noise on the recorded poses
+    if fixed:  # predicted as the mirrored session, the robot's noise on the recorded poses and the bounds on them
         session, spec = session.mirrored(), replace(spec, inverted_poses=True)
+        bounds = replace(bounds, mirrored=True)
     unit = session.length_unit
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], unit)
@@ -243,9 +259,6 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
         guesses = _guesses(given["intrinsics"], given["image_size"] or ",".join(map(str, session.image_size)),
                            given["mount"], given["points"], session.stations[session.reference_index].T_base_flange,
                            unit, given["angle_unit"], Distortion())
-    elif fixed:
-        raise InputError(f"{path}: an eye-to-hand session brings no guesses; give --intrinsics-guess, --mount-guess "
-                         "(T_base_camera) and --points-camera (the marks in the camera frame at the reference station)")
     else:
         guesses = planned.guesses()
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
@@ -259,11 +272,8 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
     click.echo(f"weakest directions (unit vectors, each parameter over its target {target_std or DEFAULT_TARGET}):")
     for direction in found.weak:
         click.echo(f"  {direction.describe()}")
-    if fixed:
-        click.echo("(eye-to-hand: the prediction is of the poses given; selfcal plan suggests and designs motions for "
-                   "a camera on the flange only)")
-    elif found.best_motion is not None:
-        best = found.best_motion.copy()
+    if found.best_motion is not None:
+        best = invert_transform(found.best_motion) if fixed else found.best_motion.copy()
         best[:3, 3] = mm_to_length(best[:3, 3], unit)
         pose = ",".join(f"{v:.6g}" for v in transform_to_pose(best, "xyz_quat_wxyz", degrees=True))
         after = found.std_with_best

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.errors import InputError
-from selfcal.geometry import make_transform, rotation_angle_deg
+from selfcal.geometry import invert_transform, make_transform, rotation_angle_deg
 from selfcal.planning.guesses import Guesses
 
 #: Points nearer the camera than this share of their guessed reference depth count as not in front of it.
@@ -41,12 +41,16 @@ class Bounds:
         ``[[xmin, xmax], [ymin, ymax], [zmin, zmax]]`` of the flange origin in the base frame.
     margin_px : float
         Every point stays this far inside the image at every station (under every scenario).
+    mirrored : bool
+        The poses planned are the inverses of the robot's (an eye-to-hand plan, made in the mirrored session):
+        the bounds hold for the robot's poses, the inverses.
     """
 
     max_translation_mm: float = 50.0
     max_rotation_deg: float = 30.0
     workspace_mm: np.ndarray | None = None
     margin_px: float = 20.0
+    mirrored: bool = False
 
     def __post_init__(self):
         if not 0 < self.max_translation_mm < np.inf:
@@ -69,6 +73,8 @@ def turn_deg(T_base_flange: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 def within_bounds(T_base_flange: np.ndarray, reference: np.ndarray, bounds: Bounds) -> np.ndarray:
     """Which poses ``(C, 4, 4)`` respect the motion bounds and the workspace, ``(C,)`` bool."""
+    if bounds.mirrored:
+        T_base_flange, reference = invert_transform(T_base_flange), invert_transform(reference)
     shift = np.linalg.norm(T_base_flange[:, :3, 3] - reference[:3, 3], axis=1)
     turn = turn_deg(T_base_flange, reference)
     ok = (shift <= bounds.max_translation_mm * (1 + 1e-9)) & (turn <= bounds.max_rotation_deg * (1 + 1e-9))
@@ -97,8 +103,11 @@ def _unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
-def clip_shift(T_base_flange: np.ndarray, reference: np.ndarray, limit_mm: float) -> np.ndarray:
-    """The poses with the flange displacement from the reference shortened to at most ``limit_mm``."""
+def clip_shift(T_base_flange: np.ndarray, reference: np.ndarray, limit_mm: float, mirrored: bool = False) -> np.ndarray:
+    """The poses with the flange displacement from the reference shortened to at most ``limit_mm`` (of the
+    robot's poses, the inverses, when ``mirrored``)."""
+    if mirrored:
+        return invert_transform(clip_shift(invert_transform(T_base_flange), invert_transform(reference), limit_mm))
     shift = T_base_flange[:, :3, 3] - reference[:3, 3]
     length = np.linalg.norm(shift, axis=1, keepdims=True)
     out = T_base_flange.copy()
@@ -125,7 +134,7 @@ def rotating_candidates(guesses: Guesses, bounds: Bounds, rng: np.random.Generat
     about = make_transform(turns, pivots - np.einsum("nij,nj->ni", turns, pivots))
     poses = about @ reference
     poses[:, :3, 3] += _unit_vectors(rng, n) * rng.uniform(0, 0.5, (n, 1)) * bounds.max_translation_mm
-    return clip_shift(poses, reference, bounds.max_translation_mm)
+    return clip_shift(poses, reference, bounds.max_translation_mm, bounds.mirrored)
 
 
 def perturb(T_base_flange: np.ndarray, rng: np.random.Generator, step_deg: float, step_mm: float, *,

@@ -141,7 +141,7 @@ class CandidatePools:
         reference = self.guesses.T_base_flange_reference
         near = perturb(np.repeat(pose[None], NEIGHBOURS, axis=0), rng, scale * self.bounds.max_rotation_deg,
                        scale * self.bounds.max_translation_mm, rotate=kind != "translation")
-        near = clip_shift(near, reference, self.bounds.max_translation_mm)
+        near = clip_shift(near, reference, self.bounds.max_translation_mm, self.bounds.mirrored)
         if kind != "translation":
             near = near[turn_deg(near, reference) >= self.min_turn_deg]
         return near[feasible(near, self.guesses, self.scenarios, self.bounds)]

@@ -19,7 +19,9 @@ with a ``plan`` block that records how it was made and what it predicts.
       predicted_std_sun2017: {...}    # sun2017 protocol: the paper's method, linearised
 
 The ``points_camera`` are relative to the reference station's flange pose, so the reference pose is the
-reference station's ``flange_pose``.
+reference station's ``flange_pose``. A plan of an eye-to-hand session (``setup: eye-to-hand``) has
+``T_base_camera`` in the place of ``T_flange_camera``; its :meth:`PlanFile.guesses` are those of the mirrored
+session (:meth:`selfcal.session.Session.mirrored`), which the planner works in.
 """
 
 from __future__ import annotations
@@ -31,11 +33,12 @@ import numpy as np
 
 from selfcal.camera import Distortion
 from selfcal.errors import InputError
+from selfcal.geometry import invert_transform
 from selfcal.plain import matrix_to_list
 from selfcal.io.session_file import session_from_dict, session_to_dict
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.planning.guesses import Guesses
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.units import length_to_mm, mm_to_length
 
 
@@ -48,10 +51,11 @@ class PlanFile:
     plan: dict | None
 
     def guesses(self) -> Guesses:
-        """The guesses the plan was made with, in millimetres."""
+        """The guesses the plan was made with, in millimetres (of the mirrored session for eye-to-hand)."""
         if self.plan is None or "guesses" not in self.plan:
+            mount = " (T_base_camera)" if self.session.setup == Setup.EYE_TO_HAND else ""
             raise InputError(f"{self.session.label()}: not a plan (no 'plan.guesses' block); give the guesses as "
-                             "options (--intrinsics-guess, --mount-guess, --points-camera)")
+                             f"options (--intrinsics-guess, --mount-guess{mount}, --points-camera)")
         return guesses_from_dict(self.plan["guesses"], self.session, where=f"{self.session.label()}: plan.guesses")
 
 
@@ -68,14 +72,17 @@ def _float_array(value, shape, where: str) -> np.ndarray:
 
 
 def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
-    """The ``plan.guesses`` block of a plan file as :class:`Guesses` in millimetres."""
+    """The ``plan.guesses`` block of a plan file as :class:`Guesses` in millimetres; of an eye-to-hand session,
+    those of its mirrored session (the mount is ``T_base_camera``, the reference pose inverted)."""
+    fixed = session.setup == Setup.EYE_TO_HAND
+    mount = "T_base_camera" if fixed else "T_flange_camera"
     if not isinstance(data, dict):
-        raise InputError(f"{where}: a mapping with intrinsics, T_flange_camera and points_camera")
+        raise InputError(f"{where}: a mapping with intrinsics, {mount} and points_camera")
     try:
         intrinsics = data["intrinsics"]
         K = np.array([[intrinsics["fu"], 0.0, intrinsics["u0"]], [0.0, intrinsics["fv"], intrinsics["v0"]],
                       [0.0, 0.0, 1.0]], dtype=float)
-        T = _float_array(data["T_flange_camera"], (4, 4), f"{where}.T_flange_camera")
+        T = _float_array(data[mount], (4, 4), f"{where}.{mount}")
         points = _float_array(data["points_camera"], (None, 3), f"{where}.points_camera")
         distortion = Distortion.from_dict(data.get("distortion") or {})
     except (KeyError, TypeError, ValueError) as error:
@@ -84,18 +91,22 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
     T[:3, 3] *= scale
     reference = session.stations[session.reference_index].T_base_flange.copy()
     reference[:3, 3] *= scale
+    if fixed:
+        reference = invert_transform(reference)
     return Guesses(K=K, image_size=session.image_size, T_flange_camera=T, points_camera=points * scale,
                    T_base_flange_reference=reference, distortion=distortion)
 
 
-def guesses_to_dict(guesses: Guesses, length_unit: str) -> dict:
-    """The ``plan.guesses`` block, lengths in ``length_unit``."""
+def guesses_to_dict(guesses: Guesses, length_unit: str, setup: Setup = Setup.EYE_IN_HAND) -> dict:
+    """The ``plan.guesses`` block, lengths in ``length_unit`` (the mount named ``T_base_camera`` for
+    eye-to-hand, whose guesses are the mirrored session's)."""
     scale = mm_to_length(1.0, length_unit)
     T = guesses.T_flange_camera.copy()
     T[:3, 3] *= scale
     K = guesses.K
     return {"intrinsics": {"fu": float(K[0, 0]), "fv": float(K[1, 1]), "u0": float(K[0, 2]), "v0": float(K[1, 2])},
-            "distortion": guesses.distortion.as_dict(), "T_flange_camera": matrix_to_list(T),
+            "distortion": guesses.distortion.as_dict(),
+            "T_base_camera" if setup == Setup.EYE_TO_HAND else "T_flange_camera": matrix_to_list(T),
             "points_camera": matrix_to_list(guesses.points_camera * scale)}
 
 

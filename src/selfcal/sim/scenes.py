@@ -9,6 +9,8 @@ from selfcal.geometry import make_transform
 from selfcal.sim.paper import K_PAPER, REFERENCE_T_BASE_FLANGE, paper_world
 from selfcal.errors import InputError
 from selfcal.planning.plan_file import PlanFile
+from selfcal.session import Setup
+from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.world import World, general_motion, points_in_view
 from selfcal.units import length_to_mm
 
@@ -65,13 +67,19 @@ def scene_world(name: str, *, depth_offset_mm: float = 0.0) -> World:
     raise InputError(f"unknown scene {name!r}; the scenes are {', '.join(SCENES)}")
 
 
-def plan_world(planned: PlanFile) -> World:
-    """The world a plan file was made for: its guesses taken as the truth, its flange poses as the stations."""
+def plan_world(planned: PlanFile) -> World | FixedCameraWorld:
+    """The world a plan file was made for: its guesses taken as the truth, its flange poses as the stations
+    (a fixed camera's for an eye-to-hand plan)."""
     guesses = planned.guesses()
     session = planned.session
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], session.length_unit)
     kinds = (planned.plan or {}).get("kinds") or {}
+    if session.setup == Setup.EYE_TO_HAND:  # the guesses are the mirrored session's: its mount, its points
+        return FixedCameraWorld(K=guesses.K, T_base_camera=guesses.T_flange_camera, points_flange=guesses.points_base,
+                                T_base_flange=poses, names=tuple(session.names),
+                                kinds=tuple(str(kinds.get(name, "general")) for name in session.names),
+                                image_size=session.image_size, distortion=guesses.distortion.as_dict())
     return World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
                  T_base_flange=poses, names=tuple(session.names),
                  kinds=tuple(str(kinds.get(name, "general")) for name in session.names), image_size=session.image_size,
