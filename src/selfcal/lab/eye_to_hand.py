@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from selfcal.geometry import rotation_difference_deg
-from selfcal.lab.opencv_board import HAND_EYE_METHODS, NO_DISTORTION, calibrate_with_board
+from selfcal.lab.opencv_board import NO_DISTORTION, calibrate_with_board
 from selfcal.result import Calibration
 from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.render import Renderer, background_texture, board_on_points, render_world
@@ -102,6 +102,3 @@ def compare_with_opencv(world: FixedCameraWorld, folder: Path, *, seed: int, pix
               for name, T in board.T_flange_camera.items()}
     return Comparison(calibration, HandEyeErrors.of(calibration.K, calibration.T_base_camera, world), opencv,
                       dict(board.T_flange_camera), len(board.stations))
-
-
-__all__ = ["BOARD", "HAND_EYE_METHODS", "Comparison", "HandEyeErrors", "board_corners", "compare_with_opencv"]

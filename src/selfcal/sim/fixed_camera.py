@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.session import Session, Setup
-from selfcal.sim.world import World, _random_unit, points_in_view
+from selfcal.sim.world import World, random_unit, points_in_view
 from selfcal.units import mm_to_length
 
 
@@ -133,11 +133,11 @@ def random_fixed_camera_world(rng: np.random.Generator, *, n_points: int = 3, n_
         K = np.array([[fu, rng.uniform(-2.0, 2.0) if skew else 0.0, width / 2 + rng.uniform(-60, 60)],
                       [0.0, fu * rng.uniform(0.9, 1.1), height / 2 + rng.uniform(-60, 60)], [0.0, 0.0, 1.0]])
         target = np.array([rng.uniform(400, 900), rng.uniform(-400, 400), rng.uniform(100, 700)])
-        away = _random_unit(rng)
+        away = random_unit(rng)
         away[2] = abs(away[2]) + 0.5  # the camera looks down at the gripper, from above the floor
         camera = target + away / np.linalg.norm(away) * rng.uniform(800.0, 1600.0)
         forward = (target - camera) / np.linalg.norm(target - camera)
-        right = np.cross(forward, _random_unit(rng))
+        right = np.cross(forward, random_unit(rng))
         right /= np.linalg.norm(right)
         T_base_camera = make_transform(np.column_stack([right, np.cross(forward, right), forward]), camera)
         depth = float(np.linalg.norm(target - camera))
@@ -148,17 +148,17 @@ def random_fixed_camera_world(rng: np.random.Generator, *, n_points: int = 3, n_
         marks_base = points_in_view(K, T_base_camera, pixels, depths)
         centre = marks_base.mean(axis=0)
         T_base_flange_0 = make_transform(Rotation.random(random_state=rng).as_matrix(),
-                                         centre + _random_unit(rng) * rng.uniform(50.0, 150.0))
+                                         centre + random_unit(rng) * rng.uniform(50.0, 150.0))
         points_flange = (marks_base - T_base_flange_0[:3, 3]) @ T_base_flange_0[:3, :3]
 
         poses, kinds = [T_base_flange_0], ["reference"]
         for _ in range(n_translations):
-            step = _random_unit(rng) * rng.uniform(*translation_mm)
+            step = random_unit(rng) * rng.uniform(*translation_mm)
             poses.append(make_transform(T_base_flange_0[:3, :3], T_base_flange_0[:3, 3] + step))
             kinds.append("translation")
 
         def turn(low: float, high: float) -> np.ndarray:
-            return Rotation.from_rotvec(_random_unit(rng) * np.radians(rng.uniform(low, high))).as_matrix()
+            return Rotation.from_rotvec(random_unit(rng) * np.radians(rng.uniform(low, high))).as_matrix()
 
         for _ in range(n_rotations):
             poses.append(make_transform(T_base_flange_0[:3, :3] @ turn(5.0, 15.0), T_base_flange_0[:3, 3]))
@@ -169,7 +169,7 @@ def random_fixed_camera_world(rng: np.random.Generator, *, n_points: int = 3, n_
         for _ in range(n_general):
             R = turn(*turn_deg)
             about = make_transform(R, centre - R @ centre)
-            poses.append(make_transform(np.eye(3), _random_unit(rng) * rng.uniform(0.0, 100.0)) @ about
+            poses.append(make_transform(np.eye(3), random_unit(rng) * rng.uniform(0.0, 100.0)) @ about
                          @ T_base_flange_0)
             kinds.append("general")
         world = FixedCameraWorld(K=K, T_base_camera=T_base_camera, points_flange=points_flange,

@@ -159,7 +159,8 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     return Rotation.random(random_state=rng).as_matrix()
 
 
-def _random_unit(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+def random_unit(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    """Uniformly random unit vectors, ``(3,)`` or ``(n, 3)``."""
     v = rng.normal(size=(3,) if n is None else (n, 3))
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -195,7 +196,7 @@ def random_world(rng: np.random.Generator, *, n_points: int = 2, n_translations:
         K = np.array([[fu, rng.uniform(-2.0, 2.0) if skew else 0.0, width / 2 + rng.uniform(-60, 60)],
                       [0.0, fu * rng.uniform(0.8, 1.2), height / 2 + rng.uniform(-60, 60)],
                       [0.0, 0.0, 1.0]])
-        T_flange_camera = make_transform(random_rotation(rng), _random_unit(rng) * rng.uniform(20.0, 150.0))
+        T_flange_camera = make_transform(random_rotation(rng), random_unit(rng) * rng.uniform(20.0, 150.0))
         T_base_flange_0 = make_transform(random_rotation(rng), rng.uniform(-1000.0, 1000.0, 3))
         T_base_camera_0 = T_base_flange_0 @ T_flange_camera
 
@@ -209,16 +210,16 @@ def random_world(rng: np.random.Generator, *, n_points: int = 2, n_translations:
 
         poses, kinds = [T_base_flange_0], ["reference"]
         for _ in range(n_translations):
-            step = _random_unit(rng) * rng.uniform(0.05, 0.15) * depth
+            step = random_unit(rng) * rng.uniform(0.05, 0.15) * depth
             poses.append(make_transform(T_base_flange_0[:3, :3], T_base_flange_0[:3, 3] + step))
             kinds.append("translation")
         for _ in range(n_rotations):
-            turn = Rotation.from_rotvec(_random_unit(rng) * np.radians(rng.uniform(5.0, 20.0))).as_matrix()
+            turn = Rotation.from_rotvec(random_unit(rng) * np.radians(rng.uniform(5.0, 20.0))).as_matrix()
             poses.append(make_transform(T_base_flange_0[:3, :3] @ turn, T_base_flange_0[:3, 3]))
             kinds.append("rotation")
         for _ in range(n_general):
-            turn = Rotation.from_rotvec(_random_unit(rng) * np.radians(rng.uniform(5.0, 25.0))).as_matrix()
-            shift = _random_unit(rng) * rng.uniform(0.0, 0.1) * depth
+            turn = Rotation.from_rotvec(random_unit(rng) * np.radians(rng.uniform(5.0, 25.0))).as_matrix()
+            shift = random_unit(rng) * rng.uniform(0.0, 0.1) * depth
             poses.append(general_motion(T_base_camera_0, T_flange_camera, turn, centre, shift))
             kinds.append("general")
 
