@@ -239,7 +239,6 @@ def test_the_affine_resection_places_the_fixed_camera_near_the_truth():
 def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
     """``selfcal plan --check`` of an eye-to-hand session, the guesses at the truth, prints the Cramér-Rao bound of
     the mirrored world (the marks in the camera frame at the reference station, --mount-guess T_base_camera)."""
-    from selfcal.geometry import transform_to_pose
     from selfcal.lab.montecarlo import world_bound
 
     world = gripper_world()
