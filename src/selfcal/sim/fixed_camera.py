@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.session import Session, Setup
-from selfcal.sim.world import World, random_unit, points_in_view
+from selfcal.sim.world import World, noisy_observations, pixels_of, points_in_view, random_unit
 from selfcal.units import mm_to_length
 
 
@@ -62,34 +62,24 @@ class FixedCameraWorld:
 
     def project(self) -> np.ndarray:
         """Noise-free image points, ``(S, N, 2)`` pixels."""
-        p = self.points_camera()
-        x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
-        k1, k2, p1, p2 = (self.distortion.get(name, 0.0) for name in ("k1", "k2", "p1", "p2"))
-        r2 = x * x + y * y
-        radial = 1 + k1 * r2 + k2 * r2 * r2
-        x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
-        return np.stack([self.K[0, 0] * x + self.K[0, 1] * y + self.K[0, 2], self.K[1, 1] * y + self.K[1, 2]], axis=-1)
+        return pixels_of(self.K, self.distortion, self.points_camera())
 
     def to_session(self, *, rng: np.random.Generator | None = None, image_noise_px: float = 0.0,
-                   motion_noise_mm: float = 0.0, rotation_noise_deg: float = 0.0, length_unit: str = "mm",
+                   motion_noise_mm: float = 0.0, rotation_noise_deg: float = 0.0, length_unit: str = "mm") -> Session:
+        """Observe the world as an eye-to-hand session, with the noise of
+        :func:`~selfcal.sim.world.noisy_observations` (on the image points and on the recorded flange poses:
+        position in the base frame, rotation in the flange frame)."""
+        points, poses = noisy_observations(self, 1, rng, image_noise_px=image_noise_px,
+                                           motion_noise_mm=motion_noise_mm, rotation_noise_deg=rotation_noise_deg)
+        return self.session_of(points[0], poses[0], length_unit=length_unit)
+
+    def session_of(self, points_px: np.ndarray, T_base_flange_mm: np.ndarray, *, length_unit: str = "mm",
                    images: list[str] | None = None) -> Session:
-        """Observe the world as an eye-to-hand session; the noise as :meth:`selfcal.sim.world.World.to_session`
-        has it (on the image points and on the recorded flange poses: position in the base frame, rotation in
-        the flange frame)."""
-        if (image_noise_px or motion_noise_mm or rotation_noise_deg) and rng is None:
-            raise InputError("noise needs an explicit numpy.random.Generator")
-        points = self.project()
-        poses = self.T_base_flange.copy()
-        if image_noise_px:
-            points = points + rng.normal(0.0, image_noise_px, points.shape)
-        if motion_noise_mm:
-            poses[:, :3, 3] += rng.normal(0.0, motion_noise_mm, (len(poses), 3))
-        if rotation_noise_deg:
-            turn = Rotation.from_rotvec(rng.normal(0.0, rotation_noise_deg, (len(poses), 3)), degrees=True)
-            poses[:, :3, :3] = poses[:, :3, :3] @ turn.as_matrix()
+        """An eye-to-hand session of this world's stations with the given observations ``(S, N, 2)`` and recorded
+        poses ``(S, 4, 4)`` in millimetres (written in ``length_unit``)."""
+        poses = np.array(T_base_flange_mm, dtype=float)
         poses[:, :3, 3] *= mm_to_length(1.0, length_unit)
-        return Session.from_arrays(poses, points, length_unit=length_unit, image_size=self.image_size,
+        return Session.from_arrays(poses, points_px, length_unit=length_unit, image_size=self.image_size,
                                    names=list(self.names), images=images, setup=Setup.EYE_TO_HAND)
 
     def mirrored(self) -> World:

@@ -80,13 +80,9 @@ def write_simulation(world: World | FixedCameraWorld, out: Path, truth: Path, *,
     plan : dict, optional
         The ``plan`` block of the plan file the world came from, kept in the session.
     """
-    if isinstance(world, FixedCameraWorld):
-        session = world.to_session(rng=rng, image_noise_px=image_noise_px, motion_noise_mm=motion_noise_mm,
-                                   length_unit=length_unit, images=images)
-    else:
-        points, poses = (a[0] for a in noisy_observations(world, 1, rng, image_noise_px=image_noise_px,
-                                                             motion_noise_mm=motion_noise_mm))
-        session = world.session_of(points, poses, length_unit=length_unit, images=images)
+    points, poses = (a[0] for a in noisy_observations(world, 1, rng, image_noise_px=image_noise_px,
+                                                         motion_noise_mm=motion_noise_mm))
+    session = world.session_of(points, poses, length_unit=length_unit, images=images)
     write_session(session, out, pose_convention=pose_convention, angle_unit=angle_unit, plan=plan)
     write_structured_file(truth_to_dict(world, length_unit=length_unit, extra={
         "session": Path(out).name, "image_noise_px": image_noise_px, "motion_noise_mm": motion_noise_mm,

@@ -67,16 +67,7 @@ class World:
 
     def project(self) -> np.ndarray:
         """Noise-free image points, ``(S, N, 2)`` pixels."""
-        p = self.points_camera()
-        x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
-        k1, k2, p1, p2 = (self.distortion.get(name, 0.0) for name in ("k1", "k2", "p1", "p2"))
-        r2 = x * x + y * y
-        radial = 1 + k1 * r2 + k2 * r2 * r2
-        x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
-        u = self.K[0, 0] * x + self.K[0, 1] * y + self.K[0, 2]
-        v = self.K[1, 1] * y + self.K[1, 2]
-        return np.stack([u, v], axis=-1)
+        return pixels_of(self.K, self.distortion, self.points_camera())
 
     def to_session(self, *, rng: np.random.Generator | None = None, image_noise_px: float = 0.0,
                    motion_noise_mm: float = 0.0, rotation_noise_deg: float = 0.0,
@@ -112,9 +103,22 @@ class World:
                                    names=list(self.names), images=images)
 
 
+def pixels_of(K: np.ndarray, distortion: dict, p_camera: np.ndarray) -> np.ndarray:
+    """The simulators' own pinhole and OpenCV distortion (``k1, k2, p1, p2`` by name, absent ones 0): pixels
+    ``(..., 2)`` of camera-frame points ``(..., 3)``, written apart from :func:`selfcal.camera.project`."""
+    x, y = p_camera[..., 0] / p_camera[..., 2], p_camera[..., 1] / p_camera[..., 2]
+    k1, k2, p1, p2 = (distortion.get(name, 0.0) for name in ("k1", "k2", "p1", "p2"))
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2 * r2
+    x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+    return np.stack([K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2]], axis=-1)
+
+
 def noisy_observations(world: World, trials: int, rng: np.random.Generator | None, *, image_noise_px: float = 0.0,
                        motion_noise_mm: float = 0.0, rotation_noise_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Noisy observations of ``world`` for ``trials`` trials (see :meth:`World.to_session` for the noise).
+    """Noisy observations of ``world`` (a :class:`World` or a fixed-camera world) for ``trials`` trials (see
+    :meth:`World.to_session` for the noise).
 
     Returns
     -------
@@ -124,8 +128,9 @@ def noisy_observations(world: World, trials: int, rng: np.random.Generator | Non
     """
     if (image_noise_px or motion_noise_mm or rotation_noise_deg) and rng is None:
         raise InputError("noise needs an explicit numpy.random.Generator")
-    S, N = len(world.names), len(world.points_base)
-    points = np.broadcast_to(world.project(), (trials, S, N, 2)).copy()
+    observed = world.project()
+    S, N = observed.shape[:2]
+    points = np.broadcast_to(observed, (trials, S, N, 2)).copy()
     if image_noise_px:
         points += rng.normal(0.0, image_noise_px, points.shape)
     poses = np.broadcast_to(world.T_base_flange, (trials, S, 4, 4)).copy()
