@@ -1,8 +1,9 @@
 """The cases pinned by ``test_regression.py``: solve, extract and experiment, driven through the command line.
 
 Each case writes its inputs with ``selfcal simulate`` (or reads ``../shared/data``), runs the command and
-returns what it printed or wrote, as plain JSON values. ``python tests/regression/cases.py`` rewrites
-``golden.json`` from the code as it stands: do that only when a change of results is intended, and say so
+returns what it printed or wrote, as plain JSON values; :mod:`digest` reduces that to what is pinned.
+``python tests/regression/cases.py`` rewrites ``golden.json`` (the digests, and the versions of the libraries
+that wrote them) from the code as it stands: do that only when a change of results is intended, and say so
 in the commit.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -185,8 +187,30 @@ def compute(*, shared: bool = True, images: bool = True) -> dict:
         return results
 
 
+def environment() -> dict:
+    """The versions of what computed the numbers."""
+    import scipy
+
+    versions = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+                "machine": platform.machine(), "system": platform.system()}
+    try:
+        import cv2
+
+        versions["opencv"] = cv2.__version__
+    except ImportError:
+        versions["opencv"] = None
+    return versions
+
+
+def golden(results: dict) -> dict:
+    """The content of ``golden.json``: the environment and every case's digest."""
+    from digest import digest
+
+    return {"environment": environment(), "cases": {name: digest(name, record) for name, record in results.items()}}
+
+
 if __name__ == "__main__":
     if not DATA_DIR.is_dir():
         sys.exit(f"the golden file needs ../shared/data ({DATA_DIR})")
-    GOLDEN.write_text(json.dumps(compute(), indent=1, sort_keys=True) + "\n")
+    GOLDEN.write_text(json.dumps(golden(compute()), indent=1, sort_keys=True) + "\n")
     print(f"wrote {GOLDEN}")
