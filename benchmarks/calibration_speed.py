@@ -25,7 +25,7 @@ from selfcal.sim.paper import paper_world
 from selfcal.sim.world import noisy_observations
 from selfcal.solvers import METHODS
 from selfcal.solvers.options import Options, RefineOptions
-from selfcal.solvers.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
+from selfcal.solvers.linear.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
 
 LINEAR = Options(tolerances=VS_OPENCV_TOLERANCES)
 

@@ -18,7 +18,7 @@ import numpy as np
 from selfcal.geometry import rotation_difference_deg
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.global_start import global_start
+from selfcal.solvers.refined.global_start import global_start
 
 SIZES = ((6, 2), (10, 8), (30, 20))
 

@@ -19,7 +19,7 @@ from selfcal.io.session_file import load_session, write_session
 from selfcal.motions import MotionPlan
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.plan import check_linear_plan
+from selfcal.solvers.judge.plan import check_linear_plan
 
 
 def timed(function):

@@ -20,7 +20,7 @@ from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import DEFAULT_TARGET, Target
 from selfcal.planning.planned import make_plan
 from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
-from selfcal.solvers.model import ModelSpec
+from selfcal.solvers.engine.model import ModelSpec
 
 
 def guesses_with(n_points: int) -> Guesses:

@@ -24,11 +24,11 @@ from selfcal.camera import Distortion
 from selfcal.errors import DegenerateError
 from selfcal.motions import MotionPlan
 from selfcal.sim.world import random_world
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.options import RefineOptions
-from selfcal.solvers.plan import check_linear_plan
-from selfcal.solvers.refine import solve_refined
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.judge.plan import check_linear_plan
+from selfcal.solvers.refined.fit import solve_refined
+from selfcal.solvers.engine.triangulation import triangulate_points
 
 SCIPY_LARGEST = 40_000  # observations x parameters x 8 bytes: the dense Jacobian scipy needs
 

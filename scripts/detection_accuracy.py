@@ -95,7 +95,7 @@ def errors_features(world, renderer, blur, noise, rng, wall, subpixel=True):
 
     from selfcal.camera import Distortion, project
     from selfcal.geometry import invert_transform
-    from selfcal.solvers.triangulation import triangulate_points
+    from selfcal.solvers.engine.triangulation import triangulate_points
     from selfcal.vision import feature_tracking
     from selfcal.vision.extract import extract
 

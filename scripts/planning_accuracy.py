@@ -25,7 +25,7 @@ from selfcal.planning.linear_prediction import sun2017_covariances
 from selfcal.planning.planned import make_plan
 from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
 from selfcal.sim.world import World, noisy_observations
-from selfcal.solvers.model import ModelSpec
+from selfcal.solvers.engine.model import ModelSpec
 
 QUANTITIES = (("fu", "px"), ("translation", "mm"), ("rotation_deg", "deg"))
 

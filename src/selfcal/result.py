@@ -27,7 +27,7 @@ class SetupError(AttributeError):
 
 
 class Verdict(StrEnum):
-    """How far a calibration can be trusted (see :mod:`selfcal.solvers.verdict`)."""
+    """How far a calibration can be trusted (see :mod:`selfcal.solvers.judge.verdict`)."""
 
     GOOD = "good"
     POOR = "poor"
@@ -105,7 +105,7 @@ class Uncertainty:
 
 @dataclass(frozen=True)
 class ResidualStructure:
-    """Structure in a refined fit's image residuals (:mod:`selfcal.solvers.residual_structure`).
+    """Structure in a refined fit's image residuals (:mod:`selfcal.solvers.judge.residual_structure`).
 
     Attributes
     ----------
@@ -177,13 +177,13 @@ class FitReport:
         ``ambiguous``.
     structure : ResidualStructure or None
         Structure in the image residuals that the model lacks (a radial trend, per-station offsets), for
-        the verdict (:mod:`selfcal.solvers.residual_structure`).
+        the verdict (:mod:`selfcal.solvers.judge.residual_structure`).
     robust_noise_px : float
         The image noise the bulk of the residuals shows (their median length over that of a 2-D Gaussian's).
     suspects : tuple of Outlier
         With the linear loss: the observations of this fit that fail the outlier test, worst first.
     outliers : tuple of Outlier
-        The observations left out before this fit (:mod:`selfcal.solvers.screening`).
+        The observations left out before this fit (:mod:`selfcal.solvers.refined.screening`).
     """
 
     converged: bool
@@ -274,7 +274,7 @@ class FitReport:
 
 @dataclass(frozen=True)
 class Outlier:
-    """An observation that fails the outlier test of :mod:`selfcal.solvers.outlier_test`.
+    """An observation that fails the outlier test of :mod:`selfcal.solvers.refined.outlier_test`.
 
     Attributes
     ----------

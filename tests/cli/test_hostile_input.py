@@ -158,7 +158,7 @@ def test_scene_points_kilometres_away_fail_the_verdict_with_a_unit_hint():
 
     from selfcal.sim.paper import paper_world
     from selfcal.solvers import calibrate
-    from selfcal.solvers.verdict import judge
+    from selfcal.solvers.judge.verdict import judge
 
     calibration = calibrate(paper_world().to_session(), "linear")
     assert judge(calibration, pixel_noise_px=0.5)[0] == "good"

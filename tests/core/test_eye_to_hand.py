@@ -208,7 +208,7 @@ def test_prior_mount_from_an_eye_to_hand_result_is_its_T_base_camera(tmp_path):
 @pytest.mark.parametrize("seed", [0, 5])
 def test_global_start_of_eye_to_hand_reaches_the_optimum_a_start_at_the_truth_reaches(seed):
     """Without pure translations and without a prior: the global start's candidates include the fixed camera
-    resected from the marks (selfcal.solvers.fixed_camera_start); the fit it starts is the one the truth starts."""
+    resected from the marks (selfcal.solvers.refined.fixed_camera_start); the fit it starts is the one the truth starts."""
     rng = np.random.default_rng(seed)
     world = random_fixed_camera_world(rng, n_translations=0, n_rotations=4, n_general=16, n_points=8,
                                       turn_deg=(20, 40), max_tries=1000)
@@ -223,7 +223,7 @@ def test_global_start_of_eye_to_hand_reaches_the_optimum_a_start_at_the_truth_re
 def test_the_affine_resection_places_the_fixed_camera_near_the_truth():
     from scipy.spatial.transform import Rotation
 
-    from selfcal.solvers.fixed_camera_start import fixed_camera_candidates
+    from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
 
     for seed in range(6):
         rng = np.random.default_rng(seed)

@@ -21,9 +21,9 @@ from selfcal.planning.linear_prediction import NAMES, sun2017_covariances
 from selfcal.planning.planned import make_plan
 from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
 from selfcal.sim.world import World, noisy_observations, random_world
-from selfcal.solvers.model import ModelSpec
-from selfcal.solvers.plan import check_linear_plan
-from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.solvers.engine.model import ModelSpec
+from selfcal.solvers.judge.plan import check_linear_plan
+from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
 #: The issue's bounds: Table II's motion sizes.
 TABLE_II_BOUNDS = Bounds(max_translation_mm=40.0, max_rotation_deg=30.0, margin_px=20.0)

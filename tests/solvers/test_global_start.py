@@ -1,4 +1,4 @@
-"""refined without pure translations and without priors: the global multi-start (selfcal.solvers.global_start)."""
+"""refined without pure translations and without priors: the global multi-start (selfcal.solvers.refined.global_start)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from selfcal.errors import DegenerateError
 from selfcal.session import Session, Station
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.global_start import axis_aligned_rotations, global_start
+from selfcal.solvers.refined.global_start import axis_aligned_rotations, global_start
 
 from helpers import assert_exact, assert_within_standard_errors
 

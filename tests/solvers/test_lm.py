@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from selfcal.solvers.lm import levenberg_marquardt
-from selfcal.solvers.normal_equations import DenseNormal
+from selfcal.solvers.engine.lm import levenberg_marquardt
+from selfcal.solvers.engine.normal_equations import DenseNormal
 
 
 def dense(jacobian):

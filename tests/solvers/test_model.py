@@ -14,8 +14,8 @@ from selfcal.camera import Distortion
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import random_world
 from selfcal.geometry import exp_so3, left_jacobian
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
 
 @pytest.mark.parametrize("spec", [

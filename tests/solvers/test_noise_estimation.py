@@ -136,7 +136,7 @@ def test_standard_errors_with_stated_robot_noise_scale_only_the_image_share():
     prior = Prior(world.K, world.T_flange_camera)
     fitted = calibrate(session, "refined", robot_noise=(0.5, 0.05), pixel_noise_px=1.0, distortion="none",
                        prior=prior)
-    from selfcal.solvers.uncertainty import cramer_rao_bound
+    from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
     bound = cramer_rao_bound(world.K, world.T_flange_camera, world.points_base, session.T_base_flange,
                              pixel_noise_px=0.1, skew=False, robot_noise=(0.5, np.radians(0.05)))

@@ -8,8 +8,8 @@ import pytest
 from selfcal.camera import Distortion
 from selfcal.geometry import exp_so3
 from selfcal.sim.world import random_world
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.normal_equations import DenseNormal, reprojection_normal
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.normal_equations import DenseNormal, reprojection_normal
 
 
 def model_and_x(spec, seed=4):

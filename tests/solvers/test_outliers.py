@@ -15,7 +15,7 @@ from selfcal.result import WarningKind
 from selfcal.session import Session
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
-from selfcal.solvers.outlier_test import critical_value
+from selfcal.solvers.refined.outlier_test import critical_value
 
 
 def draw(seed: int):
@@ -101,10 +101,10 @@ def test_a_session_that_cannot_lose_its_suspect_keeps_it_and_says_so():
     from selfcal.planning import Bounds, Guesses, Target, make_plan
     from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
     from selfcal.sim.world import World, noisy_observations
-    from selfcal.solvers.model import ModelSpec
-    from selfcal.solvers.noise_estimation import solve_refined_auto
+    from selfcal.solvers.engine.model import ModelSpec
+    from selfcal.solvers.refined.noise import solve_refined_auto
     from selfcal.solvers.options import RefineOptions
-    from selfcal.solvers.screening import solve_refined_screened
+    from selfcal.solvers.refined.screening import solve_refined_screened
 
     guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
                       points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)

@@ -13,7 +13,7 @@ from selfcal.motions import MotionPlan
 from selfcal.sim.paper import paper_world
 from selfcal.sim.scenes import rich_world
 from selfcal.sim.world import random_world
-from selfcal.solvers.paper_equations import (batch_inputs, decompose_projection, lstsq_batch,
+from selfcal.solvers.linear.paper_equations import (batch_inputs, decompose_projection, lstsq_batch,
                                              mount_translation_system, solve_linear_batch, solve_sun2017_batch,
                                              solve_system, translation_system)
 

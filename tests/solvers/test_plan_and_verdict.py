@@ -8,7 +8,7 @@ from selfcal.result import WarningKind
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import World
 from selfcal.solvers import calibrate
-from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
 
 def paper_with_translations(camera_directions, scale=40.0):

@@ -9,7 +9,7 @@ import numpy as np
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
-from selfcal.solvers.residual_structure import residual_structure
+from selfcal.solvers.judge.residual_structure import residual_structure
 
 from helpers import run_cli
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from selfcal.sim.world import random_world
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.triangulation import triangulate_points
 
 
 def test_exact_for_noise_free_points_with_distortion():

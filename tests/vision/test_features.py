@@ -23,7 +23,7 @@ from selfcal.sim.render import background_card, render_world
 from selfcal.sim.scenes import rich_world
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.extract import extract
 from scipy.spatial.transform import Rotation
 

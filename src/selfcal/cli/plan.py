@@ -23,7 +23,7 @@ from selfcal.planning.design import PROTOCOLS
 from selfcal.planning.guesses import DEPTH_ERROR, FOCAL_ERROR, MOUNT_ERROR_DEG, Guesses
 from selfcal.planning.information import DEFAULT_TARGET, Target
 from selfcal.planning.planned import Plan, make_plan
-from selfcal.solvers.model import ModelSpec
+from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.options import PIXEL_NOISE_PX
 from selfcal.units import length_to_mm, mm_to_length
 

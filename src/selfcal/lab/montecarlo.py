@@ -24,8 +24,8 @@ from selfcal.result import Uncertainty
 from selfcal.sim.world import World, noisy_observations
 from selfcal.solvers import METHODS
 from selfcal.solvers.options import Method, Options, options_for
-from selfcal.solvers.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
-from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.solvers.linear.paper_equations import planned_inputs, solve_linear_batch, solve_sun2017_batch
+from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
 #: Scalar parameters compared with standard errors and the bound.
 SCALARS = ("fu", "fv", "skew", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "rotation_z_deg",

@@ -4,7 +4,7 @@ the user already has. Everything here works in millimetres; :mod:`selfcal.planni
 
 >>> import numpy as np
 >>> from selfcal.planning import Bounds, Guesses, Target, make_plan
->>> from selfcal.solvers.model import ModelSpec
+>>> from selfcal.solvers.engine.model import ModelSpec
 >>> from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
 >>> guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
 ...                   points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)

@@ -12,7 +12,7 @@ from selfcal.planning.candidates import Bounds
 from selfcal.planning.design import CandidatePools
 from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import Target, calibration_covariances, reported_std, station_information
-from selfcal.solvers.model import ModelSpec
+from selfcal.solvers.engine.model import ModelSpec
 
 #: Weak directions reported at most, and the share of a direction a parameter must carry to be named in it.
 WEAK_DIRECTIONS = 2

@@ -28,8 +28,8 @@ from selfcal.planning.information import Target, calibration_covariances, report
 from selfcal.planning.linear_prediction import sun2017_covariances
 from selfcal.motions import MotionPlan, Tolerances
 from selfcal.session import Session
-from selfcal.solvers.model import ModelSpec
-from selfcal.solvers.plan import NEAR_DEGENERATE_DEG, check_linear_plan
+from selfcal.solvers.engine.model import ModelSpec
+from selfcal.solvers.judge.plan import NEAR_DEGENERATE_DEG, check_linear_plan
 
 PROTOCOLS = ("free", "sun2017")
 #: Pure translations every plan starts with (the linear methods need three).

@@ -15,8 +15,8 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.planning.guesses import Guesses
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.uncertainty import reporting_names
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.uncertainty import reporting_names
 
 #: Added to the unit diagonal of the column-scaled information so that a design which leaves a parameter
 #: undetermined gets a huge variance instead of a failed inversion.

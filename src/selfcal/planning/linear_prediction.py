@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.planning.guesses import Guesses
-from selfcal.solvers.paper_equations import planned_inputs, solve_sun2017_batch
+from selfcal.solvers.linear.paper_equations import planned_inputs, solve_sun2017_batch
 
 #: Step of the finite differences, pixels.
 STEP_PX = 1e-3

@@ -13,7 +13,7 @@ from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import Target, reported_std
 from selfcal.planning.linear_prediction import sun2017_covariances
 from selfcal.session import Session
-from selfcal.solvers.model import ModelSpec
+from selfcal.solvers.engine.model import ModelSpec
 from selfcal.units import mm_to_length
 
 #: Station name prefix of each kind.

@@ -16,12 +16,12 @@ from selfcal.errors import DegenerateError, InputError
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session, Setup
-from selfcal.solvers.linear import solve_linear
+from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
-from selfcal.solvers.plan import plan_warnings
-from selfcal.solvers.screening import solve_refined_screened
-from selfcal.solvers.sun2017 import solve_sun2017
-from selfcal.solvers.verdict import evaluate_residuals, judge
+from selfcal.solvers.judge.plan import plan_warnings
+from selfcal.solvers.refined.screening import solve_refined_screened
+from selfcal.solvers.linear.sun2017 import solve_sun2017
+from selfcal.solvers.judge.verdict import evaluate_residuals, judge
 
 #: Every method by name, each ``(session, plan, options) -> Calibration`` of an eye-in-hand session (``calibrate``
 #: hands them an eye-to-hand session mirrored).

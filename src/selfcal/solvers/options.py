@@ -15,11 +15,8 @@ import numpy as np
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import InputError, parse_choice
 from selfcal.motions import Tolerances
-from selfcal.solvers.verdict import Thresholds
-
-#: Default expected image noise (px) used to weigh residuals and to judge them.
-PIXEL_NOISE_PX = 0.5
-
+from selfcal.noise import PIXEL_NOISE_PX, Loss
+from selfcal.solvers.judge.verdict import Thresholds
 
 class Method(StrEnum):
     """The calibration methods."""
@@ -31,19 +28,6 @@ class Method(StrEnum):
     @classmethod
     def parse(cls, value) -> Method:
         return parse_choice(cls, value, "method")
-
-
-class Loss(StrEnum):
-    """Losses of the refinement (scipy's names)."""
-
-    LINEAR = "linear"
-    HUBER = "huber"
-    SOFT_L1 = "soft_l1"
-    CAUCHY = "cauchy"
-
-    @classmethod
-    def parse(cls, value) -> Loss:
-        return parse_choice(cls, value, "loss")
 
 
 @dataclass(frozen=True)
@@ -96,7 +80,7 @@ class RefineOptions(Options):
         Whether the skew is estimated (else fixed at 0).
     distortion : DistortionModel or "auto"
         Lens distortion coefficients to estimate (OpenCV's model), or ``"auto"`` (the default): the model
-        the data support, chosen by :mod:`selfcal.solvers.lens_choice`.
+        the data support, chosen by :mod:`selfcal.solvers.refined.lens`.
     loss : Loss
         Robust loss; ``loss_scale_px`` is its scale in pixels.
     loss_scale_px : float
@@ -104,7 +88,7 @@ class RefineOptions(Options):
         ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
         pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
         ``"auto"`` (the default): these and the image noise estimated from the data
-        (:mod:`selfcal.solvers.noise_estimation`); None (or ``"none"``): the poses taken as exact.
+        (:mod:`selfcal.solvers.refined.noise`); None (or ``"none"``): the poses taken as exact.
     prior : Prior or None
         Start from these intrinsics and hand-eye transform instead of the linear method.
     """

@@ -10,9 +10,9 @@ import numpy as np
 from selfcal.errors import InputError, SelfcalError
 from selfcal.motions import MotionPlan
 from selfcal.session import Session
-from selfcal.solvers.linear import solve_linear
+from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Options, Prior
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.tracking import (PointsSpec, Tracks, build_session, farthest_point_sampling, predict_pixels,

@@ -7,7 +7,7 @@ through the robot's recorded motion:
    :data:`START_SAMPLE` random tracks seen at the reference, the translations and the rotations; the sample
    whose calibration places the most tracks within :data:`START_GATE_PX` (wide: the lens is not modelled
    yet) wins. Without them, the prior (``--prior-intrinsics``, ``--prior-mount``), or without one the global
-   search of :mod:`selfcal.solvers.global_start` on the best-seen tracks. Then ``refined`` with a
+   search of :mod:`selfcal.solvers.refined.global_start` on the best-seen tracks. Then ``refined`` with a
    Huber loss and ``k1k2`` distortion on the winning tracks.
 2. **Growth.** Every track is triangulated through the current calibration; an observation farther than
    the gate (:func:`gate_of`) from its prediction is dropped (the worst first, until the track agrees with itself); every
@@ -38,9 +38,9 @@ from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session
 from selfcal.solvers import calibrate
-from selfcal.solvers.linear import solve_linear
+from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Method, Options, Prior
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.progress import progress
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
@@ -167,7 +167,7 @@ class FeatureTracker:
         plan = MotionPlan.of(session)
         if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
             return self._calibrate(*self._ransac_linear(plan))
-        # the prior, or without one refined's global search (selfcal.solvers.global_start) on the best-seen tracks
+        # the prior, or without one refined's global search (selfcal.solvers.refined.global_start) on the best-seen tracks
         return self._calibrate(self._well_seen(ROUGH_TRACKS), self.prior)
 
     def _ransac_linear(self, plan: MotionPlan) -> tuple[np.ndarray, Prior]:

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from selfcal.solvers.model import JacobianBlocks, NormalBlocks, ReprojectionModel
-from selfcal.solvers.normal_equations import BlockNormal, block_normal
+from selfcal.solvers.engine.model import JacobianBlocks, NormalBlocks, ReprojectionModel
+from selfcal.solvers.engine.normal_equations import BlockNormal, block_normal
 
 #: The observation groups, in the order of a factors tuple.
 GROUPS = ("pixel", "rotation", "position")

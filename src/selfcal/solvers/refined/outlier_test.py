@@ -10,7 +10,7 @@ alarm in a session at :data:`FALSE_ALARM` (Bonferroni over the observations). An
 ``T`` exceeds it and its estimated error ``|Q^-1 r|`` is at least :data:`MIN_ERROR_PX` and
 :data:`MIN_ERROR_SIGMAS` times the image noise ``s`` implies.
 
-The screening that acts on the test is :mod:`selfcal.solvers.screening`.
+The screening that acts on the test is :mod:`selfcal.solvers.refined.screening`.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 
 from selfcal.result import Outlier
 from selfcal.session import Session
-from selfcal.solvers.model import ReprojectionModel
-from selfcal.solvers.normal_equations import BlockNormal
+from selfcal.solvers.engine.model import ReprojectionModel
+from selfcal.solvers.engine.normal_equations import BlockNormal
 
 #: Chance of at least one false alarm in a clean session.
 FALSE_ALARM = 0.005

@@ -12,7 +12,7 @@ distinct one against the winner's is the gap: below :data:`AMBIGUOUS_GAP` the gl
 certain, and the verdict says so.
 
 A fixed camera (the mirrored session of an eye-to-hand one) is nowhere near the base origin where those
-candidates put it; :mod:`selfcal.solvers.fixed_camera_start` adds a candidate per field of view resected from
+candidates put it; :mod:`selfcal.solvers.refined.fixed_camera_start` adds a candidate per field of view resected from
 the marks.
 """
 
@@ -27,11 +27,11 @@ from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
 from selfcal.geometry import invert_transform, make_transform, rotation_difference_deg
 from selfcal.session import Session
-from selfcal.solvers.fixed_camera_start import fixed_camera_candidates
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.options import Loss
-from selfcal.solvers.robust import fit_reprojection
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.robust import fit_reprojection
+from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.units import mm_to_length
 
 #: Horizontal fields of view of the focal-length candidates (deg).

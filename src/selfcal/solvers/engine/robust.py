@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfcal.solvers.lm import levenberg_marquardt
-from selfcal.solvers.model import ReprojectionModel
-from selfcal.solvers.normal_equations import reprojection_normal
-from selfcal.solvers.options import Loss
+from selfcal.solvers.engine.lm import levenberg_marquardt
+from selfcal.solvers.engine.model import ReprojectionModel
+from selfcal.solvers.engine.normal_equations import reprojection_normal
+from selfcal.noise import Loss
 
 
 def robust_weight(loss: Loss, z: np.ndarray) -> np.ndarray:
@@ -37,7 +37,7 @@ def robust_rho(loss: Loss, s: np.ndarray) -> np.ndarray:
 def fit_reprojection(model: ReprojectionModel, x0: np.ndarray, loss: Loss, scale: float, ftol: float = 1e-12,
                      max_iterations: int = 200):
     """Levenberg-Marquardt on the block normal equations of ``model`` from ``x0``; a robust loss of scale
-    ``scale`` (whitened units) by iteratively reweighted least squares (see :mod:`selfcal.solvers.lm`)."""
+    ``scale`` (whitened units) by iteratively reweighted least squares (see :mod:`selfcal.solvers.engine.lm`)."""
     if loss == Loss.LINEAR:
         return levenberg_marquardt(model.residuals, lambda x, r: reprojection_normal(model, x, residuals=r), x0,
                                    ftol=ftol, max_iterations=max_iterations)

@@ -3,7 +3,7 @@
 scipy's trust-region solvers take a singular value decomposition of the whole Jacobian every iteration; with
 many points and pose corrections that dominates the run time, and its cost grows with the cube of the
 points. Here each iteration solves the column-equilibrated, damped normal equations that a
-:mod:`selfcal.solvers.normal_equations` system provides (by blocks, with the points eliminated, for the
+:mod:`selfcal.solvers.engine.normal_equations` system provides (by blocks, with the points eliminated, for the
 reprojection model): exact gradient ``J^T r``, so the iteration converges to the same optimum.
 
 A robust loss ``rho`` (scipy's, on every residual ``f_i`` with scale ``C``) is minimised by iteratively

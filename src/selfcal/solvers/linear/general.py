@@ -23,8 +23,8 @@ from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.options import Method, Options
-from selfcal.solvers.plan import check_linear_plan, session_warnings
-from selfcal.solvers.paper_equations import (apply_normalisation, decompose_projection, pixel_normalisation,
+from selfcal.solvers.judge.plan import check_linear_plan, session_warnings
+from selfcal.solvers.linear.paper_equations import (apply_normalisation, decompose_projection, pixel_normalisation,
                                              seen_rows, solve_mount_translation, solve_system, translation_system)
 
 

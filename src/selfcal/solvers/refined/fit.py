@@ -3,9 +3,9 @@
 Starts from method ``linear`` (or from priors when the session has no pure translations), triangulates
 every point from every station that sees it, then minimises the reprojection error of all observations
 (general motions included) over the intrinsics, distortion, hand-eye transform and points with
-Levenberg-Marquardt on the block normal equations of :mod:`selfcal.solvers.normal_equations` (the points
+Levenberg-Marquardt on the block normal equations of :mod:`selfcal.solvers.engine.normal_equations` (the points
 eliminated, so time and memory grow linearly with them; robust losses by iteratively reweighted least
-squares) and the analytic Jacobian of :mod:`selfcal.solvers.model`. The covariance is the inverse
+squares) and the analytic Jacobian of :mod:`selfcal.solvers.engine.model`. The covariance is the inverse
 Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled by the residual variance;
 with robot noise only the image share is scaled (:func:`selfcal.solvers.variance_components.pixel_share`):
 the robot's stated noise is not something the image residuals measure.
@@ -22,18 +22,18 @@ from selfcal.errors import DegenerateError
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Downweighted, FitReport, Residuals, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.global_start import global_start
-from selfcal.solvers.linear import solve_linear
-from selfcal.solvers.lm import LMResult
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.outlier_test import suspects
+from selfcal.solvers.refined.global_start import global_start
+from selfcal.solvers.linear.general import solve_linear
+from selfcal.solvers.engine.lm import LMResult
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.refined.outlier_test import suspects
 from selfcal.solvers.options import AUTO_DISTORTION, AUTO_ROBOT_NOISE, Loss, Method, Prior, RefineOptions
-from selfcal.solvers.robust import fit_reprojection, robust_weight
-from selfcal.solvers.plan import check_flange_moves, points_outside_image
-from selfcal.solvers.residual_structure import residual_structure
-from selfcal.solvers.triangulation import triangulate_points
-from selfcal.solvers.uncertainty import calibration_covariance
-from selfcal.solvers.variance_components import GroupSystem, pixel_share
+from selfcal.solvers.engine.robust import fit_reprojection, robust_weight
+from selfcal.solvers.judge.plan import check_flange_moves, points_outside_image
+from selfcal.solvers.judge.residual_structure import residual_structure
+from selfcal.solvers.engine.triangulation import triangulate_points
+from selfcal.solvers.engine.uncertainty import calibration_covariance
+from selfcal.solvers.engine.variance_components import GroupSystem, pixel_share
 from selfcal.units import mm_to_length
 
 
@@ -43,7 +43,7 @@ MEDIAN_2D_GAUSSIAN = float(np.sqrt(2 * np.log(2)))
 
 def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None):
     """``K, distortion, T_flange_camera, warnings, start``: from the prior, the linear method, or (without
-    enough pure translations and rotations) the global search of :mod:`selfcal.solvers.global_start`."""
+    enough pure translations and rotations) the global search of :mod:`selfcal.solvers.refined.global_start`."""
     if prior is not None:
         return prior.K, prior.distortion, prior.T_mount_camera, points_outside_image(session), {"kind": "prior"}
     if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
@@ -118,8 +118,8 @@ class Refinement:
 
 def _spec(session: Session, options: RefineOptions) -> ModelSpec:
     if options.distortion == AUTO_DISTORTION or options.robot_noise == AUTO_ROBOT_NOISE:
-        raise ValueError("fit_refined fits one distortion model at stated noise; selfcal.solvers.lens_choice "
-                         "chooses the model, selfcal.solvers.noise_estimation the noise")
+        raise ValueError("fit_refined fits one distortion model at stated noise; selfcal.solvers.refined.lens "
+                         "chooses the model, selfcal.solvers.refined.noise the noise")
     noise = None
     if options.robot_noise is not None:
         sigma_mm, sigma_deg = options.robot_noise
@@ -175,7 +175,7 @@ def _downweighted(loss: Loss, loss_scale_px: float, residual_px: np.ndarray, sta
 
 def solve_refined(session: Session, plan: MotionPlan, options: RefineOptions) -> Calibration:
     """Calibrate by maximum likelihood on the reprojection error, with standard errors, for one distortion
-    model and stated noise (``"auto"`` for either: :mod:`selfcal.solvers.noise_estimation`).
+    model and stated noise (``"auto"`` for either: :mod:`selfcal.solvers.refined.noise`).
 
     Parameters
     ----------

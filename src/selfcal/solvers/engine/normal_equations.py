@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from selfcal.solvers.model import NormalBlocks, ReprojectionModel
+from selfcal.solvers.engine.model import NormalBlocks, ReprojectionModel
 
 #: Reciprocal condition number of a column-scaled normal matrix below which a covariance is undetermined.
 SINGULAR_RCOND = 1e-14

@@ -10,7 +10,7 @@ from selfcal.camera import project
 from selfcal.geometry import invert_transform
 from selfcal.result import Calibration, FitReport, Residuals, Verdict
 from selfcal.session import Session, Setup
-from selfcal.solvers.triangulation import triangulate_points
+from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.units import length_to_mm
 
 

@@ -1,6 +1,6 @@
 """``robot_noise="auto"``: the image noise and the robot's pose noise estimated from the data.
 
-Variance-component estimation (Förstner, :mod:`selfcal.solvers.variance_components`), in two loops:
+Variance-component estimation (Förstner, :mod:`selfcal.solvers.engine.variance_components`), in two loops:
 
 * inside, at one linearisation point, the weighted least-squares problem is re-solved (linearised, without
   new Jacobians) with each group's current standard deviation, and each standard deviation scaled by the
@@ -8,7 +8,7 @@ Variance-component estimation (Förstner, :mod:`selfcal.solvers.variance_compone
 * outside, the nonlinear problem is refined again at the new standard deviations, started from the
   linearised solution, until they move by less than :data:`TOLERANCE`.
 
-The lens model is chosen once, at the start values (:mod:`selfcal.solvers.lens_choice`), and kept.
+The lens model is chosen once, at the start values (:mod:`selfcal.solvers.refined.lens`), and kept.
 
 A group whose redundancy is below :data:`MIN_REDUNDANCY` cannot be separated from the others (too few
 stations or points): its standard deviation stays at the start value and the result says so in a warning.
@@ -26,10 +26,10 @@ import numpy as np
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.lens_choice import choose_lens
+from selfcal.solvers.refined.lens import choose_lens
 from selfcal.solvers.options import AUTO_ROBOT_NOISE, Options, RefineOptions
-from selfcal.solvers.refine import fit_refined, to_calibration
-from selfcal.solvers.variance_components import FLOOR, GROUPS, GroupSystem, linearised_factors
+from selfcal.solvers.refined.fit import fit_refined, to_calibration
+from selfcal.solvers.engine.variance_components import FLOOR, GROUPS, GroupSystem, linearised_factors
 
 #: Start of the robot's pose noise (mm, deg): a typical industrial arm's reading.
 START_ROBOT_NOISE = (0.5, 0.05)

@@ -22,8 +22,8 @@ from selfcal.motions import Motion, MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.options import Method, Options
-from selfcal.solvers.plan import check_linear_plan, session_warnings
-from selfcal.solvers.paper_equations import (decompose_projection, seen_rows, solve_mount_translation, solve_system,
+from selfcal.solvers.judge.plan import check_linear_plan, session_warnings
+from selfcal.solvers.linear.paper_equations import (decompose_projection, seen_rows, solve_mount_translation, solve_system,
                                              translation_system)
 
 

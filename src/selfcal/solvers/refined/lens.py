@@ -28,7 +28,7 @@ from selfcal.motions import MotionPlan
 from selfcal.result import Calibration
 from selfcal.session import Session
 from selfcal.solvers.options import AUTO_DISTORTION, Options, RefineOptions
-from selfcal.solvers.refine import Refinement, fit_refined, to_calibration
+from selfcal.solvers.refined.fit import Refinement, fit_refined, to_calibration
 
 #: The models tried, simplest first.
 CANDIDATES = (DistortionModel.NONE, DistortionModel.K1, DistortionModel.K1K2, DistortionModel.K1K2P1P2)

@@ -1,5 +1,5 @@
 """Wrong correspondences left out by default: the screening of method ``refined`` on the test of
-:mod:`selfcal.solvers.outlier_test`.
+:mod:`selfcal.solvers.refined.outlier_test`.
 
 :func:`solve_refined_screened` (method ``refined`` with the default, linear loss) leaves out the failing
 observations (the worst first, no two of one station or one point in a round and none far smaller than the
@@ -22,9 +22,9 @@ from selfcal.errors import SelfcalError
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Outlier, WarningKind
 from selfcal.session import Session, Station
-from selfcal.solvers.noise_estimation import solve_refined_auto
+from selfcal.solvers.refined.noise import solve_refined_auto
 from selfcal.solvers.options import Loss, Options, RefineOptions
-from selfcal.solvers.outlier_test import MIN_ERROR_PX, material_error_px
+from selfcal.solvers.refined.outlier_test import MIN_ERROR_PX, material_error_px
 
 #: Rounds of leaving out and solving again at most; observations left out at most (the larger of the count
 #: and the share of all observations).

@@ -25,7 +25,7 @@ from selfcal.errors import DegenerateError
 from selfcal.motions import Motion, MotionKind, MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind
 from selfcal.session import Session
-from selfcal.solvers.uncertainty import cramer_rao_bound
+from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 from selfcal.units import length_to_mm
 
 #: Refused: translations whose directions all lie within this angle of one plane (or one line).

@@ -15,8 +15,8 @@ import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.result import Uncertainty
-from selfcal.solvers.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.normal_equations import BlockNormal, reprojection_normal
+from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.normal_equations import BlockNormal, reprojection_normal
 
 
 
