@@ -4,7 +4,7 @@
 
 Random worlds of general motions only (no pure translations or rotations; random mounts and focal lengths),
 noise-free and at 0.5 px with 0.2 mm / 0.02 deg robot noise: the time of the global search alone
-(:func:`selfcal.solvers.global_start.global_start`) and of the whole default ``calibrate``, the search's
+(:func:`selfcal.solvers.refined.global_start.global_start`) and of the whole default ``calibrate``, the search's
 pre-fit mount error and the calibration's. Medians over ``--repeat`` runs.
 """
 

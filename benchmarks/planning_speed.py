@@ -31,7 +31,7 @@ def guesses_with(n_points: int) -> Guesses:
         pixels = np.column_stack([rng.uniform(200, 800, n_points), rng.uniform(200, 800, n_points)])
         rays = np.column_stack([(pixels[:, 0] - 400) / 800, (pixels[:, 1] - 280) / 600, np.ones(n_points)])
         points = rays * rng.uniform(450, 550, (n_points, 1))
-    return Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
+    return Guesses(K=K_PAPER, image_size=(1000, 1000), T_mount_camera=paper_world().T_flange_camera,
                    points_camera=points, T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
 
 

@@ -31,17 +31,15 @@ SHOWN = ("fu", "fv", "u0", "v0", "rotation_deg", "translation")
 
 def monte_carlo(trials: int, robot: tuple[float, float] | None) -> None:
     world = gripper_world()
-    mirrored = world.mirrored()
     rng = np.random.default_rng(16 if robot is None else 17)
     results = TrialResults()
     for _ in range(trials):
         session = world.to_session(rng=rng, image_noise_px=0.5, motion_noise_mm=robot[0] if robot else 0.0,
                                    rotation_noise_deg=robot[1] if robot else 0.0)
         calibration = calibrate(session, skew=True, distortion="none", robot_noise=robot, pixel_noise_px=0.5)
-        results.errors.append(errors_of(calibration.K, calibration.T_base_camera, mirrored))
+        results.errors.append(errors_of(calibration.K, calibration.T_base_camera, world))
         results.std_errors.append(bound_of(calibration.uncertainty))
-    bound = world_bound(mirrored, image_noise_px=0.5, inverted_poses=True,
-                        robot_noise=None if robot is None else (robot[0], np.radians(robot[1])))
+    bound = world_bound(world, image_noise_px=0.5, robot_noise=robot)
     label = "image noise 0.5 px" + ("" if robot is None else f", robot noise {robot[0]} mm, {robot[1]} deg")
     print(f"| {label} | " + " | ".join(f"{results.rms(n) / bound[n]:.3f}" for n in SHOWN) + " | "
           + f"{np.mean([results.share_within_one_std(n) for n in ('fu', 'translation_x', 'rotation_x_deg')]):.2f} |")

@@ -36,16 +36,16 @@ def main():
     parser.add_argument("--plot", default=None, help="write the predicted-against-simulated plot here")
     args = parser.parse_args()
     paper = paper_world()
-    guesses = Guesses(K=K_PAPER, image_size=paper.image_size, T_flange_camera=paper.T_flange_camera,
+    guesses = Guesses(K=K_PAPER, image_size=paper.image_size, T_mount_camera=paper.T_flange_camera,
                       points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
     bounds = Bounds(max_translation_mm=40.0, max_rotation_deg=30.0, margin_px=20.0)
     target = Target.parse(DEFAULT_TARGET, 800.0)
     rows = [("Table II", paper.T_base_flange, paper.kinds, True)]
     protocol = make_plan(guesses, bounds, ModelSpec(skew=True, pixel_noise_px=1.0), target, protocol="sun2017")
-    rows.append(("plan --protocol sun2017", protocol.design.T_base_flange, protocol.design.kinds, True))
+    rows.append(("plan --protocol sun2017", protocol.design.T_scene_mount, protocol.design.kinds, True))
     for stations in (6, 8, 12, 16, 24):
         plan = make_plan(guesses, bounds, ModelSpec(pixel_noise_px=1.0), target, stations=stations)
-        rows.append((f"plan --stations {stations}", plan.design.T_base_flange, plan.design.kinds, False))
+        rows.append((f"plan --stations {stations}", plan.design.T_scene_mount, plan.design.kinds, False))
 
     rng = np.random.default_rng(2017)
     points_plot = []
@@ -56,7 +56,7 @@ def main():
         spec = ModelSpec(skew=skew, pixel_noise_px=1.0)
         bound = reported_std(calibration_covariances(station_information(guesses, poses, spec).sum(0),
                                                      len(spec.calibration_names)), spec)
-        world = World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+        world = World(K=guesses.K, T_flange_camera=guesses.T_mount_camera, points_base=guesses.points_scene,
                       T_base_flange=poses, names=tuple(f"s{i}" for i in range(len(poses))), kinds=tuple(kinds),
                       image_size=guesses.image_size)
         uv = world.project()

@@ -52,7 +52,7 @@ def relative_errors(calibration, world: World, length_scale=1.0):
 
 def assert_within_standard_errors(calibration, world: World, k: float):
     """Every intrinsic (skew aside) and every hand-eye component within ``k`` reported standard errors of the
-    world's truth (for an eye-to-hand calibration give the mirrored world)."""
+    world's truth (an eye-in-hand or an eye-to-hand world)."""
     from selfcal.lab.montecarlo import errors_of
 
     errors = errors_of(calibration.K, calibration.T_mount_camera, world)

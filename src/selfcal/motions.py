@@ -8,6 +8,10 @@ which maps a static scene point's flange coordinates at the reference to its fla
 station ``j``: ``X_h_j = R_j X_h_0 + b_j``. This is the paper's motion: ``b_j`` of eq. (6) for a pure
 translation, ``R_j`` of eq. (18) for a pure rotation, and ``(R_j, b_j)`` of eq. (23) for a general motion
 (derivation in docs/conventions.md).
+
+An eye-to-hand session's motions are those of its mount (the base) in its scene frame (the flange),
+``T_flange_base`` (:attr:`selfcal.session.Session.T_scene_mount`): the same equations, with the motion words read
+as docs/conventions.md says.
 """
 
 from __future__ import annotations
@@ -173,8 +177,9 @@ class MotionPlan:
 
     @classmethod
     def of(cls, session: Session, tolerances: Tolerances = Tolerances()) -> MotionPlan:
-        """Classify every station of ``session`` relative to its reference station."""
-        motions = classify_poses(session.T_base_flange, session.reference_index, session.length_unit,
+        """Classify every station of ``session`` relative to its reference station (the motions of its mount in
+        its scene frame)."""
+        motions = classify_poses(session.T_scene_mount, session.reference_index, session.length_unit,
                                  names=session.names, tolerances=tolerances)
         return cls(tuple(motions), session.reference_index, tolerances, session.length_unit)
 

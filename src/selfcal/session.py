@@ -5,7 +5,7 @@ This module is the in-memory model only; reading and writing files is :mod:`self
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,12 +20,23 @@ class Setup(StrEnum):
 
     ``eye-in-hand``: on the flange, the scene points fixed in the cell; the unknowns are ``T_flange_camera`` and
     the points in the base frame. ``eye-to-hand``: fixed in the cell, the points on the gripper (moving with the
-    flange); the unknowns are ``T_base_camera`` and the points in the flange frame. An eye-to-hand session is
-    solved as the eye-in-hand session of its inverted poses (:meth:`Session.mirrored`, docs/conventions.md).
+    flange); the unknowns are ``T_base_camera`` and the points in the flange frame. Either way the camera is
+    fixed in its :attr:`mount_frame` and the points in the :attr:`scene_frame`, and one set of equations serves
+    both (:func:`scene_mount_poses`, docs/conventions.md).
     """
 
     EYE_IN_HAND = "eye-in-hand"
     EYE_TO_HAND = "eye-to-hand"
+
+    @property
+    def mount_frame(self) -> str:
+        """The frame the camera is fixed in: ``flange`` (eye-in-hand) or ``base`` (eye-to-hand)."""
+        return "base" if self == Setup.EYE_TO_HAND else "flange"
+
+    @property
+    def scene_frame(self) -> str:
+        """The frame the points are fixed in: ``base`` (eye-in-hand) or ``flange`` (eye-to-hand)."""
+        return "flange" if self == Setup.EYE_TO_HAND else "base"
 
     @classmethod
     def parse(cls, value: object, where: str = "setup") -> Setup:
@@ -84,9 +95,6 @@ class Session:
         The file the session was read from, for messages.
     setup : Setup
         Where the camera is mounted (eye-in-hand unless the file says ``setup: eye-to-hand``).
-    poses_inverted : bool
-        The poses are the inverses of the recorded ones (a session made by :meth:`mirrored`): the robot's noise
-        is then modelled on the recorded poses (``selfcal.solvers.model.ModelSpec.inverted_poses``).
     """
 
     stations: tuple[Station, ...]
@@ -96,7 +104,6 @@ class Session:
     point_names: tuple[str, ...] = field(default=())
     source: str | None = None
     setup: Setup = Setup.EYE_IN_HAND
-    poses_inverted: bool = False
 
     def __post_init__(self):
         if not self.point_names:
@@ -119,8 +126,14 @@ class Session:
 
     @property
     def T_base_flange(self) -> np.ndarray:
-        """All flange poses, ``(S, 4, 4)``."""
+        """All recorded flange poses, ``(S, 4, 4)``."""
         return np.stack([station.T_base_flange for station in self.stations])
+
+    @property
+    def T_scene_mount(self) -> np.ndarray:
+        """The camera's mount frame in the points' frame at every station, ``(S, 4, 4)``: ``T_base_flange``
+        (eye-in-hand) or ``T_flange_base`` (eye-to-hand); see :func:`scene_mount_poses`."""
+        return scene_mount_poses(self.T_base_flange, self.setup)
 
     @property
     def points_px(self) -> np.ndarray:
@@ -206,17 +219,18 @@ class Session:
         """How messages name this session."""
         return self.source or "<session>"
 
-    def mirrored(self) -> Session:
-        """The eye-in-hand session an eye-to-hand one is solved as: every pose inverted.
 
-        The camera sees ``T_camera_base @ T_base_flange_j @ p_flange``; with ``T'_j = inv(T_base_flange_j)`` that
-        is ``inv(T'_j @ T_base_camera) @ p_flange``, the eye-in-hand equation with ``T_base_camera`` in the place
-        of ``T_flange_camera`` and the points in the flange frame in the place of the base frame. Mirroring twice
-        gives the session back.
-        """
-        setup = Setup.EYE_IN_HAND if self.setup == Setup.EYE_TO_HAND else Setup.EYE_TO_HAND
-        stations = tuple(replace(s, T_base_flange=invert_transform(s.T_base_flange)) for s in self.stations)
-        return replace(self, stations=stations, setup=setup, poses_inverted=not self.poses_inverted)
+def scene_mount_poses(T_base_flange: np.ndarray, setup: Setup) -> np.ndarray:
+    """The camera's mount frame in the frame the points are fixed in, for recorded flange poses ``(..., 4, 4)``.
+
+    Eye-in-hand the camera rides on the flange and the points stand in the base frame: ``T_scene_mount`` is
+    ``T_base_flange`` itself. Eye-to-hand the camera stands in the base frame and the points ride on the flange:
+    it is ``T_flange_base = inv(T_base_flange)``. Either way the camera at a station is at
+    ``T_scene_camera = T_scene_mount @ T_mount_camera`` and sees ``inv(T_scene_camera) @ p_scene``: one set of
+    equations, with ``T_flange_camera`` or ``T_base_camera`` as the mount (docs/conventions.md). The map is its
+    own inverse; the result is a new array.
+    """
+    return invert_transform(T_base_flange) if Setup(setup) == Setup.EYE_TO_HAND else np.array(T_base_flange, dtype=float)
 
 
 def _check_rigid(T: np.ndarray, names: list[str], fail) -> None:

@@ -105,6 +105,19 @@ def test_metres_and_millimetres_plan_the_same(tmp_path):
     assert m.plan["predicted_std"]["translation"] == pytest.approx(mm.plan["predicted_std"]["translation"] / 1000)
 
 
+def test_the_robot_noise_is_millimetres_and_degrees_whatever_the_units(tmp_path):
+    """plan reads --robot-noise as solve does, MM,DEG whatever --units: it once read 0.5 as 0.5 m with --units m
+    (fu +-1.88e3 px predicted instead of +-9 px)."""
+    noise = ["--robot-noise", "0.5,0.05", "--stations", "6"]
+    code, _, err = run("plan", *PAPER, *noise, "--out", tmp_path / "mm.yaml")
+    assert code == 0, err
+    code, _, err = run("plan", *in_metres(PAPER), *noise, "--out", tmp_path / "m.yaml")
+    assert code == 0, err
+    mm, m = load_plan(tmp_path / "mm.yaml").plan, load_plan(tmp_path / "m.yaml").plan
+    assert m["predicted_std"]["fu"] == pytest.approx(mm["predicted_std"]["fu"], rel=1e-6) and mm["predicted_std"]["fu"] < 20
+    assert m["robot_noise"] == {"position": pytest.approx(0.0005), "rotation_deg": 0.05}
+
+
 def test_the_workspace_and_the_robot_noise_are_honoured(tmp_path):
     box = "550,650,-50,50,790,820"  # the flange may not go more than 10 mm below the reference
     code, _, err = run("plan", *PAPER, "--stations", "8", "--workspace", box, "--robot-noise", "0.5,0.05",

@@ -19,7 +19,7 @@ from selfcal.errors import DegenerateError, InputError
 from selfcal.geometry import invert_transform
 from selfcal.io.session_file import load_session, session_to_dict, write_session
 from selfcal.result import SetupError
-from selfcal.session import Session, Setup
+from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.sim.fixed_camera import gripper_world, random_fixed_camera_world
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
@@ -82,15 +82,15 @@ def test_rotations_of_the_flange_about_its_own_origin_are_general_motions_of_the
     assert {kinds[name] for name in calibration.motion_groups["rotations"]} == {"base-rotation"}
 
 
-def test_mirroring_twice_gives_the_session_back_and_inverts_every_pose():
-    session = gripper_world().to_session()
-    mirrored = session.mirrored()
-    assert mirrored.setup == Setup.EYE_IN_HAND and mirrored.poses_inverted
-    np.testing.assert_allclose(mirrored.T_base_flange @ session.T_base_flange, np.broadcast_to(np.eye(4), (21, 4, 4)),
+def test_the_session_keeps_the_recorded_poses_and_gives_the_mount_in_the_scene_frame():
+    world = gripper_world()
+    session = world.to_session()
+    assert session.setup == Setup.EYE_TO_HAND and session.setup.mount_frame == "base"
+    np.testing.assert_allclose(session.T_base_flange, world.T_base_flange, atol=1e-12)
+    np.testing.assert_allclose(session.T_scene_mount @ session.T_base_flange, np.broadcast_to(np.eye(4), (21, 4, 4)),
                                atol=1e-12)
-    back = mirrored.mirrored()
-    assert back.setup == Setup.EYE_TO_HAND and not back.poses_inverted
-    np.testing.assert_allclose(back.T_base_flange, session.T_base_flange, atol=1e-9)
+    np.testing.assert_allclose(session.T_scene_mount @ world.T_base_camera, world.T_scene_camera, atol=1e-9)
+    assert np.array_equal(scene_mount_poses(session.T_base_flange, Setup.EYE_IN_HAND), session.T_base_flange)
 
 
 def test_robot_noise_is_modelled_on_the_recorded_poses():
@@ -102,7 +102,7 @@ def test_robot_noise_is_modelled_on_the_recorded_poses():
     assert calibration.verdict == "good", calibration.verdict_reasons
     from helpers import assert_within_standard_errors
 
-    assert_within_standard_errors(calibration, world.mirrored(), 4.0)
+    assert_within_standard_errors(calibration, world, 4.0)
 
 
 def test_session_files_say_the_setup_and_old_files_are_eye_in_hand(tmp_path):
@@ -238,7 +238,7 @@ def test_the_affine_resection_places_the_fixed_camera_near_the_truth():
 
 def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
     """``selfcal plan --check`` of an eye-to-hand session, the guesses at the truth, prints the Cramér-Rao bound of
-    the mirrored world (the marks in the camera frame at the reference station, --mount-guess T_base_camera)."""
+    the world (the marks in the camera frame at the reference station, --mount-guess T_base_camera)."""
     from selfcal.lab.montecarlo import world_bound
 
     world = gripper_world()
@@ -248,7 +248,7 @@ def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
     assert code == 2 and "give the guesses as options (--intrinsics-guess, --mount-guess (T_base_camera)" in err
     code, out, err = run_cli("plan", "--check", path, *_guess_options(world)[:6])
     assert code == 0, err
-    bound = world_bound(world.mirrored(), image_noise_px=0.5, skew=False)
+    bound = world_bound(world, image_noise_px=0.5, skew=False)
     printed = {line.split()[0]: float(line.split("+-")[1].split()[0]) for line in out.splitlines() if "+-" in line}
     for name in ("fu", "fv", "u0", "v0", "rotation_deg", "translation"):
         assert printed[name] == pytest.approx(bound[name], rel=5e-3), name
@@ -292,7 +292,7 @@ def test_an_eye_to_hand_plan_keeps_the_marks_in_view_within_the_flanges_bounds_a
     assert np.max(rotation_angle_deg(np.swapaxes(T[:, :3, :3], 1, 2) @ T[0, :3, :3])) <= 30 * (1 + 1e-9)
     uv = truth.project()
     assert uv.min() >= 19.5 and uv.max() <= 1000 - 20.5 and np.all(truth.points_camera()[..., 2] > 0)
-    bound = world_bound(truth.mirrored(), image_noise_px=0.5, skew=False)
+    bound = world_bound(truth, image_noise_px=0.5, skew=False)
     predicted = planned.plan["predicted_std"]
     for name in ("fu", "rotation_deg", "translation"):
         assert predicted[name] == pytest.approx(bound[name], rel=1e-6), name

@@ -48,7 +48,7 @@ def test_robot_noise_in_the_weighting_and_the_covariance():
     results = simulate_trials(world, methods={"refined": {"skew": True, "pixel_noise_px": 0.2, "robot_noise": robot}},
                          trials=TRIALS["rich"], rng=np.random.default_rng(7), image_noise_px=0.2,
                          motion_noise_mm=robot[0], rotation_noise_deg=robot[1])["refined"]
-    bound = world_bound(world, image_noise_px=0.2, robot_noise=(robot[0], np.radians(robot[1])))
+    bound = world_bound(world, image_noise_px=0.2, robot_noise=robot)
     image_only = world_bound(world, image_noise_px=0.2)
     assert bound["translation"] > 1.2 * image_only["translation"]  # the robot's noise matters here
     ratios = {name: results.rms(name) / bound[name] for name in EFFICIENCY}

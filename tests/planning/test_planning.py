@@ -32,13 +32,13 @@ TARGET = Target.parse(DEFAULT_TARGET, 800.0)
 
 def paper_guesses(**changes) -> Guesses:
     world = paper_world()
-    values = dict(K=K_PAPER, image_size=world.image_size, T_flange_camera=world.T_flange_camera,
+    values = dict(K=K_PAPER, image_size=world.image_size, T_mount_camera=world.T_flange_camera,
                   points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
     return Guesses(**{**values, **changes})
 
 
 def world_of(guesses: Guesses, poses: np.ndarray, kinds) -> World:
-    return World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+    return World(K=guesses.K, T_flange_camera=guesses.T_mount_camera, points_base=guesses.points_scene,
                  T_base_flange=poses, names=tuple(f"s{i}" for i in range(len(poses))), kinds=tuple(kinds),
                  image_size=guesses.image_size)
 
@@ -61,7 +61,7 @@ def rms_of(results, name: str) -> float:
 def test_the_stations_information_adds_up_to_the_cramer_rao_bound(robot_noise):
     world = random_world(np.random.default_rng(4), n_points=5, n_general=3, depth_spread=0.3)
     guesses = Guesses(K=np.array([[world.K[0, 0], 0, world.K[0, 2]], [0, world.K[1, 1], world.K[1, 2]], [0, 0, 1]]),
-                      image_size=world.image_size, T_flange_camera=world.T_flange_camera,
+                      image_size=world.image_size, T_mount_camera=world.T_flange_camera,
                       points_camera=world.points_camera()[0], T_base_flange_reference=world.T_base_flange[0])
     spec = ModelSpec(skew=False, pixel_noise_px=0.7, robot_noise=robot_noise)
     information = station_information(guesses, world.T_base_flange, spec).sum(axis=0)
@@ -95,15 +95,15 @@ def test_plans_keep_the_points_in_view_and_move_enough():
     for protocol, stations in (("sun2017", 6), ("free", 12)):
         design = plan_design(guesses, TABLE_II_BOUNDS, ModelSpec(skew=protocol == "sun2017", pixel_noise_px=1.0),
                              TARGET, stations=stations, protocol=protocol)
-        world = world_of(guesses, design.T_base_flange, design.kinds)
+        world = world_of(guesses, design.T_scene_mount, design.kinds)
         assert in_image(world, margin=TABLE_II_BOUNDS.margin_px).all()
         session = world.session_of(world.project(), world.T_base_flange)
         plan = MotionPlan.of(session)
         check_linear_plan(plan)  # not degenerate for the linear methods
         assert len(plan.translations) >= 3 and len(plan.rotating) >= 2
-        shifts = np.linalg.norm(design.T_base_flange[:, :3, 3] - REFERENCE_T_BASE_FLANGE[:3, 3], axis=1)
+        shifts = np.linalg.norm(design.T_scene_mount[:, :3, 3] - REFERENCE_T_BASE_FLANGE[:3, 3], axis=1)
         assert shifts.max() <= 40.0 + 1e-6
-        turns = rotation_angle_deg(np.swapaxes(design.T_base_flange[:, :3, :3], 1, 2) @ REFERENCE_T_BASE_FLANGE[:3, :3])
+        turns = rotation_angle_deg(np.swapaxes(design.T_scene_mount[:, :3, :3], 1, 2) @ REFERENCE_T_BASE_FLANGE[:3, :3])
         assert turns.max() <= 30.0 + 1e-6 and turns.max() > 10.0
 
 
@@ -118,9 +118,9 @@ def test_a_plan_made_with_wrong_guesses_still_sees_every_point_and_is_not_degene
         for _ in range(40):
             axis = rng.normal(size=3)
             truth = guesses.perturbed(rng.choice([0.9, 1.1]), 5.0 * axis / np.linalg.norm(axis), rng.choice([0.8, 1.2]))
-            world = world_of(truth, design.T_base_flange, design.kinds)
+            world = world_of(truth, design.T_scene_mount, design.kinds)
             assert in_image(world)[1:].all()  # the reference is where the user put it
-            bound = cramer_rao_bound(truth.K, truth.T_flange_camera, truth.points_base, design.T_base_flange,
+            bound = cramer_rao_bound(truth.K, truth.T_mount_camera, truth.points_scene, design.T_scene_mount,
                                      pixel_noise_px=1.0, skew=False)
             assert np.isfinite(bound.condition) and bound.std["fu"] < 0.05 * truth.K[0, 0]
             check_linear_plan(MotionPlan.of(world.session_of(world.project(), world.T_base_flange)))
@@ -132,7 +132,7 @@ def test_sun2017_protocol_beats_table_ii_three_times_predicted_and_simulated():
     guesses = paper_guesses()
     assert not in_image(world_ii).all()  # Table II's rotations carry the points out of the image
     plan = make_plan(guesses, TABLE_II_BOUNDS, ModelSpec(skew=True, pixel_noise_px=1.0), TARGET, protocol="sun2017")
-    planned = world_of(guesses, plan.design.T_base_flange, plan.design.kinds)
+    planned = world_of(guesses, plan.design.T_scene_mount, plan.design.kinds)
     assert in_image(planned).all()
 
     bound_ii = reported_std(calibration_covariances(station_information(guesses, world_ii.T_base_flange,
@@ -158,7 +158,7 @@ def test_free_design_predicts_what_refined_reaches_and_beats_the_protocol():
     free = make_plan(guesses, TABLE_II_BOUNDS, ModelSpec(skew=False, pixel_noise_px=1.0), TARGET, stations=12)
     protocol = make_plan(guesses, TABLE_II_BOUNDS, ModelSpec(skew=True, pixel_noise_px=1.0), TARGET,
                          protocol="sun2017")
-    world = world_of(guesses, free.design.T_base_flange, free.design.kinds)
+    world = world_of(guesses, free.design.T_scene_mount, free.design.kinds)
     points, poses = noisy_observations(world, 200, np.random.default_rng(21), image_noise_px=1.0)
     refined = run_trials([world], points, poses, methods={"refined": {}})["refined"]
     assert refined.failures == 0
@@ -174,7 +174,7 @@ def test_robot_noise_in_the_prediction_costs_accuracy():
     exact = plan_design(guesses, TABLE_II_BOUNDS, ModelSpec(pixel_noise_px=0.5), TARGET, stations=8)
     noisy_spec = ModelSpec(pixel_noise_px=0.5, robot_noise=(0.5, np.radians(0.05)))
     noisy = plan_design(guesses, TABLE_II_BOUNDS, noisy_spec, TARGET, stations=8)
-    bound = cramer_rao_bound(guesses.K, guesses.T_flange_camera, guesses.points_base, noisy.T_base_flange,
+    bound = cramer_rao_bound(guesses.K, guesses.T_mount_camera, guesses.points_scene, noisy.T_scene_mount,
                              pixel_noise_px=0.5, skew=False, robot_noise=(0.5, np.radians(0.05)))
     assert noisy.std["translation"] == pytest.approx(bound.translation_std, rel=1e-6)
     assert noisy.std["translation"] > exact.std["translation"]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from dataclasses import replace
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -185,7 +186,7 @@ def test_the_kuka3_report_shows_every_stations_residuals_and_overlay(tmp_path):
         assert f"station {station}, RMS" in text
 
 
-def test_an_eye_to_hand_report_shows_the_fixed_camera_and_reprojects_through_the_mirrored_poses(tmp_path):
+def test_an_eye_to_hand_report_shows_the_fixed_camera_and_reprojects_through_the_recorded_poses(tmp_path):
     session = tmp_path / "gripper.yaml"
     assert run_cli("simulate", "--setup", "eye-to-hand", "--image-noise", "0.3", "--out", session)[0] == 0
     code, out, err = run_cli("solve", session, "--json", "--pixel-noise", "0.3", "--robot-noise", "none")
@@ -197,7 +198,7 @@ def test_an_eye_to_hand_report_shows_the_fixed_camera_and_reprojects_through_the
     text = (tmp_path / "page" / "index.html").read_text()
     assert "T_base_camera (p_base = T p_camera)" in text and "hand-eye translation x (base axes)" in text
     assert "Stations, points and the camera in the cell" in text
-    # the report's reprojections (through the recorded poses, mirrored) are the fit's: the same RMS
+    # the report's reprojections (through the recorded poses) are the fit's: the same RMS
     from selfcal.io.result_file import load_result
     from selfcal.io.session_file import load_session
     from selfcal.report.observations import observations_of
@@ -206,9 +207,10 @@ def test_an_eye_to_hand_report_shows_the_fixed_camera_and_reprojects_through_the
     rms = np.sqrt(np.mean((observations.predicted - observations.observed) ** 2))
     assert rms == pytest.approx(json.loads(out)["residuals"]["rms_px"], rel=1e-6)
     from selfcal.io.session_file import write_session
+    from selfcal.session import Setup
     from selfcal.sim.fixed_camera import gripper_world
 
-    mirrored = tmp_path / "mirrored.yaml"  # the same stations and points, as an eye-in-hand session
-    write_session(gripper_world().mirrored().to_session(), mirrored)
-    code, _, err = run_cli("report", mirrored, result, "--out", tmp_path / "other")
+    other = tmp_path / "eye-in-hand.yaml"  # the same stations and points, as an eye-in-hand session
+    write_session(replace(gripper_world().to_session(), setup=Setup.EYE_IN_HAND), other)
+    code, _, err = run_cli("report", other, result, "--out", tmp_path / "other")
     assert code == 2 and "an eye-to-hand result, but" in err and "is an eye-in-hand session" in err

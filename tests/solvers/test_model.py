@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from helpers import central_differences, fisher_by_finite_differences
 from selfcal.camera import Distortion
+from selfcal.session import Setup, scene_mount_poses
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import random_world
 from selfcal.geometry import exp_so3, left_jacobian
@@ -22,8 +23,8 @@ from selfcal.solvers.engine.uncertainty import cramer_rao_bound
     ModelSpec(),
     ModelSpec(skew=True, distortion="k1"),
     ModelSpec(skew=True, distortion="k1k2p1p2", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01))),
-    ModelSpec(distortion="k1", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01)), inverted_poses=True),
-], ids=["plain", "skew-k1", "full-with-robot-noise", "inverted-poses-with-robot-noise"])
+    ModelSpec(distortion="k1", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01)), setup=Setup.EYE_TO_HAND),
+], ids=["plain", "skew-k1", "full-with-robot-noise", "eye-to-hand-with-robot-noise"])
 def test_analytic_jacobian_matches_finite_differences(spec):
     rng = np.random.default_rng(4)
     world = random_world(rng, n_points=5, n_general=3, depth_spread=0.3)
@@ -90,19 +91,19 @@ def test_singular_geometry_gives_an_undetermined_bound():
     assert np.all(np.isnan(bound.covariance))
 
 
-def test_inverted_poses_without_corrections_are_the_same_model():
-    """``inverted_poses`` changes only how the pose corrections are parametrised (on the recorded poses, the
-    inverses of the given ones): at zero corrections the model is the same."""
+def test_one_model_for_both_setups_at_zero_corrections():
+    """An eye-to-hand session whose recorded poses are the inverses of an eye-in-hand one's sees the same camera
+    (``scene_mount_poses``): at zero pose corrections the two models give the same residuals; the setup changes
+    only how the corrections are parametrised (on the recorded poses)."""
     rng = np.random.default_rng(7)
     world = random_world(rng, n_points=4, n_general=3)
     session = world.to_session()
-    observations = Observations.from_points(session.points_px, session.T_base_flange)
     spec = ModelSpec(robot_noise=(0.05, np.radians(0.01)))
-    x = None
-    for inverted in (False, True):
-        model = ReprojectionModel(replace(spec, inverted_poses=inverted), observations, world.T_flange_camera[:3, :3])
-        values = model.pack(world.K, Distortion(), world.T_flange_camera, world.points_base, np.zeros((len(session.stations), 6)))
-        residuals = model.residuals(values)
-        if x is None:
-            x = residuals
-    np.testing.assert_allclose(residuals, x, atol=1e-9)
+    residuals = []
+    for setup in Setup:
+        observations = Observations.from_points(session.points_px, scene_mount_poses(session.T_base_flange, setup))
+        model = ReprojectionModel(replace(spec, setup=setup), observations, world.T_flange_camera[:3, :3])
+        values = model.pack(world.K, Distortion(), world.T_flange_camera, world.points_base,
+                            np.zeros((len(session.stations), 6)))
+        residuals.append(model.residuals(values))
+    np.testing.assert_allclose(residuals[1], residuals[0], atol=1e-9)

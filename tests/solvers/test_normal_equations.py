@@ -60,6 +60,6 @@ def test_a_point_seen_once_makes_the_covariance_undetermined():
     keep = ~((model.obs.point == 0) & (model.obs.station > 0))
     obs = Observations(model.obs.station[keep], model.obs.point[keep], model.obs.uv[keep], model.obs.T_base_flange,
                        model.obs.n_points)
-    lonely = ReprojectionModel(model.spec, obs, model.R_flange_camera0)
+    lonely = ReprojectionModel(model.spec, obs, model.R_mount_camera0)
     covariance, condition = reprojection_normal(lonely, x).camera_covariance()
     assert np.isnan(covariance).all() and condition == np.inf

@@ -106,12 +106,12 @@ def test_a_session_that_cannot_lose_its_suspect_keeps_it_and_says_so():
     from selfcal.solvers.options import RefineOptions
     from selfcal.solvers.refined.screening import solve_refined_screened
 
-    guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
+    guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_mount_camera=paper_world().T_flange_camera,
                       points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
     plan = make_plan(guesses, Bounds(max_translation_mm=40, max_rotation_deg=30), ModelSpec(pixel_noise_px=1.0),
                      Target.parse("rot=0.05deg,t=1mm,fu=0.2%,fv=0.2%,u0=2px,v0=2px", 800.0), stations=12)
-    poses = plan.design.T_base_flange
-    world = World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+    poses = plan.design.T_scene_mount
+    world = World(K=guesses.K, T_flange_camera=guesses.T_mount_camera, points_base=guesses.points_scene,
                   T_base_flange=poses, names=tuple(f"s{i}" for i in range(len(poses))), kinds=plan.design.kinds)
     points, recorded = noisy_observations(world, 200, np.random.default_rng(21), image_noise_px=1.0)
     session = world.session_of(points[116], recorded[116])

@@ -17,6 +17,7 @@ from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import parse_pose_convention, pose_to_transform
 from selfcal.io.structured import read_structured_file
 from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Tolerances
+from selfcal.noise import RobotNoise
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.units import LENGTH_UNITS_IN_MM
 
@@ -145,18 +146,12 @@ def pixel_noise_option(help_text: str):
 
 
 def robot_noise(ctx, param, value):
-    """Parse ``MM,DEG``, ``auto`` or ``none``."""
-    if value is None or value.strip() == "none":
-        return None
-    if value.strip() == "auto":
-        return "auto"
+    """``MM,DEG`` (millimetres and degrees whatever the command's length unit), ``auto`` or ``none``: a
+    :class:`~selfcal.noise.RobotNoise`, ``"auto"`` or None (:meth:`~selfcal.noise.RobotNoise.parse`)."""
     try:
-        mm, deg = (float(v) for v in value.split(","))
-    except ValueError:
-        raise click.BadParameter(f"{value!r}: write MM,DEG, for example 0.05,0.01, auto or none") from None
-    if not (0 < mm < np.inf and 0 < deg < np.inf):
-        raise click.BadParameter(f"{value!r}: both numbers must be positive and finite")
-    return mm, deg
+        return RobotNoise.parse(value)
+    except InputError as error:
+        raise click.BadParameter(str(error).removeprefix("robot noise ")) from None
 
 
 def pose_convention(ctx, param, value):

@@ -3,7 +3,6 @@ a pose list the user already has."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -14,7 +13,8 @@ from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_po
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
 from selfcal.session import Setup
-from selfcal.geometry import invert_transform, transform_to_pose
+from selfcal.geometry import transform_to_pose
+from selfcal.noise import AUTO, NoiseModel, RobotNoise
 from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
 from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.candidates import Bounds
@@ -32,7 +32,8 @@ SHOWN = (("fu", "px"), ("fv", "px"), ("skew", "px"), ("u0", "px"), ("v0", "px"),
          ("translation", None), ("k1", ""), ("k2", ""), ("p1", ""), ("p2", ""))
 
 
-def _guesses(intrinsics, image_size, mount, points, reference_T, units, angle_unit, distortion) -> Guesses:
+def _guesses(intrinsics, image_size, mount, points, reference_T, units, angle_unit, distortion,
+             setup: Setup) -> Guesses:
     missing = [flag for flag, value in (("--intrinsics-guess", intrinsics), ("--image-size", image_size),
                                         ("--mount-guess", mount), ("--points-camera", points)) if value is None]
     if missing:
@@ -45,13 +46,13 @@ def _guesses(intrinsics, image_size, mount, points, reference_T, units, angle_un
     if len(values) % 3:
         raise InputError(f"--points-camera: {len(values)} numbers; write X,Y,Z for every point, points separated by ';'")
     scale = length_to_mm(1.0, units)
-    T_flange_camera = parse_pose_option(mount, "--mount-guess", units, angle_unit)
-    T_flange_camera[:3, 3] *= scale
+    T_mount_camera = parse_pose_option(mount, "--mount-guess", units, angle_unit)
+    T_mount_camera[:3, 3] *= scale
     reference_T = reference_T.copy()
     reference_T[:3, 3] *= scale
     return Guesses(K=parse_prior_intrinsics(intrinsics, "--intrinsics-guess"), image_size=(int(width), int(height)),
-                   T_flange_camera=T_flange_camera, points_camera=np.reshape(values, (-1, 3)) * scale,
-                   T_base_flange_reference=reference_T, distortion=distortion)
+                   T_mount_camera=T_mount_camera, points_camera=np.reshape(values, (-1, 3)) * scale,
+                   T_base_flange_reference=reference_T, distortion=distortion, setup=setup)
 
 
 def _bounds(max_translation, max_rotation, workspace, margin, units) -> Bounds:
@@ -77,8 +78,7 @@ def _format_std(std: dict, unit: str, target: Target | None = None) -> list[str]
     return lines
 
 
-def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, names: list[str],
-                setup: Setup = Setup.EYE_IN_HAND) -> dict:
+def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: RobotNoise | None, names: list[str]) -> dict:
     def lengths(std: dict) -> dict:
         return {k: (mm_to_length(v, units) if k.startswith("translation") else v) for k, v in std.items()}
 
@@ -87,7 +87,8 @@ def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, na
         "protocol": plan.protocol,
         "method": "sun2017" if plan.protocol == "sun2017" else "refined",
         "pixel_noise_px": spec.pixel_noise_px,
-        "robot_noise": None if robot is None else {"position": mm_to_length(robot[0], units), "rotation_deg": robot[1]},
+        "robot_noise": None if robot is None else {"position": mm_to_length(robot.position_mm, units),
+                                                   "rotation_deg": robot.rotation_deg},
         "model": {"skew": spec.skew, "distortion": str(spec.distortion)},
         "bounds": {"max_translation": mm_to_length(bounds.max_translation_mm, units),
                    "max_rotation_deg": bounds.max_rotation_deg, "margin_px": bounds.margin_px,
@@ -96,7 +97,7 @@ def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: tuple | None, na
         "robust_to": {"focal_length": FOCAL_ERROR, "mount_rotation_deg": MOUNT_ERROR_DEG, "point_depth": DEPTH_ERROR},
         "target_std": {k: (mm_to_length(v, units) if k == "t" else v) for k, v in plan.target.std.items()},
         "target_met": plan.target_met,
-        "guesses": guesses_to_dict(plan.guesses, units, setup),
+        "guesses": guesses_to_dict(plan.guesses, units),
         "kinds": dict(zip(names, plan.design.kinds)),
         "predicted_std": lengths(plan.design.std),
     }
@@ -141,7 +142,8 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
 @click.option("--pixel-noise", type=POSITIVE, default=PIXEL_NOISE_PX, show_default=True, metavar="PX",
               help="Expected image noise the accuracy is predicted at.")
 @click.option("--robot-noise", callback=robot_noise, default="none", show_default=True, metavar="MM,DEG|none",
-              help="Noise of the robot's pose readings put into the prediction.")
+              help="Noise of the robot's pose readings put into the prediction: position in millimetres and "
+                   "rotation in degrees, whatever --units says (as solve reads it).")
 @click.option("--skew", type=click.Choice(["zero", "free"]), default=None,
               help="Whether the skew is estimated [default: free for sun2017, zero otherwise].")
 @click.option("--distortion", type=click.Choice(list(DISTORTION_MODELS)), default="none", show_default=True,
@@ -184,12 +186,11 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
     if protocol == "sun2017" and ctx.get_parameter_source("stations") not in (None, click.core.ParameterSource.DEFAULT):
         raise InputError("--stations: the sun2017 protocol always has six stations (the reference, three translations "
                          "and two rotations); drop --stations or --protocol")
-    if robot_noise == "auto":
+    if robot_noise == AUTO:
         raise InputError("--robot-noise auto: a plan predicts the accuracy at a stated noise; give MM,DEG or none")
-    robot = robot_noise if robot_noise is None else (length_to_mm(robot_noise[0], units), robot_noise[1])
     spec_skew = (protocol == "sun2017") if skew is None else skew == "free"
-    spec = ModelSpec(skew=spec_skew, distortion=distortion, pixel_noise_px=pixel_noise,
-                     robot_noise=None if robot is None else (robot[0], np.radians(robot[1])))
+    # the planner works in millimetres: the noise converted once, as solve converts it to the session's unit
+    spec = ModelSpec.of(NoiseModel(pixel_noise, robot_noise), "mm", skew=spec_skew, distortion=distortion)
     bounds = _bounds(max_translation, max_rotation, workspace, margin, units)
     if check_path is not None:
         if ctx.get_parameter_source("setup") not in (None, click.core.ParameterSource.DEFAULT):
@@ -202,22 +203,17 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
     if reference_pose is None:
         raise InputError("--reference-pose: the planner needs the reference flange pose (where the points are guessed)")
     reference_T = parse_pose_option(reference_pose, "--reference-pose", units, angle_unit, result_file=False)
+    setup = Setup(setup)
+    if setup == Setup.EYE_TO_HAND and protocol == "sun2017":
+        raise InputError("--protocol sun2017: its pure rotations would be rotations of the flange about the robot "
+                         "base's origin for a fixed camera; use --protocol free (method refined)")
     guesses = _guesses(intrinsics_guess, image_size, mount_guess, points_camera, reference_T, units, angle_unit,
-                       Distortion())
-    fixed = setup == Setup.EYE_TO_HAND
-    if fixed:  # planned in the mirrored session; the bounds hold for the robot's (inverted) poses
-        if protocol == "sun2017":
-            raise InputError("--protocol sun2017: its pure rotations would be rotations of the flange about the robot "
-                             "base's origin for a fixed camera; use --protocol free (method refined)")
-        guesses = replace(guesses, T_base_flange_reference=invert_transform(guesses.T_base_flange_reference))
-        bounds, spec = replace(bounds, mirrored=True), replace(spec, inverted_poses=True)
+                       Distortion(), setup)
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
     made = make_plan(guesses, bounds, spec, target, protocol=protocol, stations=stations,
                      search_target=target_std is not None, max_stations=max_stations, rng=np.random.default_rng(seed))
     session = made.session(units)
-    if fixed:
-        session = replace(session.mirrored(), poses_inverted=False)  # the robot's poses of an eye-to-hand session
-    write_plan(session, _plan_block(made, spec, units, robot, made.names, session.setup), out,
+    write_plan(session, _plan_block(made, spec, units, robot_noise, made.names), out,
                pose_convention=pose_convention, angle_unit=angle_unit)
     if csv_path is not None:
         _write_csv(csv_path, made.names, session.T_base_flange, pose_convention, angle_unit)
@@ -228,7 +224,7 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
     click.echo(f"every point stays {margin:g} px inside the image at every station, also with the focal length "
                f"{FOCAL_ERROR:.0%} off, the mount {MOUNT_ERROR_DEG:g} deg off and the depths {DEPTH_ERROR:.0%} off")
     click.echo(f"predicted standard errors (Cramér-Rao, {pixel_noise:g} px"
-               + ("" if robot is None else f", robot {robot_noise[0]:g} {units} / {robot_noise[1]:g} deg") + "):")
+               + ("" if robot_noise is None else f", robot {robot_noise}") + "):")
     for line in _format_std(made.design.std, units, made.target if target_std else None):
         click.echo(line)
     if made.sun2017_std is not None:
@@ -246,10 +242,6 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
 def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, seed: int, given: dict) -> None:
     planned: PlanFile = load_plan(path)
     session = planned.session
-    fixed = session.setup == Setup.EYE_TO_HAND
-    if fixed:  # predicted as the mirrored session, the robot's noise on the recorded poses and the bounds on them
-        session, spec = session.mirrored(), replace(spec, inverted_poses=True)
-        bounds = replace(bounds, mirrored=True)
     unit = session.length_unit
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], unit)
@@ -258,7 +250,7 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
             raise InputError("--reference-pose: with --check the reference is the session's reference station")
         guesses = _guesses(given["intrinsics"], given["image_size"] or ",".join(map(str, session.image_size)),
                            given["mount"], given["points"], session.stations[session.reference_index].T_base_flange,
-                           unit, given["angle_unit"], Distortion())
+                           unit, given["angle_unit"], Distortion(), session.setup)
     else:
         guesses = planned.guesses()
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
@@ -273,7 +265,7 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
     for direction in found.weak:
         click.echo(f"  {direction.describe()}")
     if found.best_motion is not None:
-        best = invert_transform(found.best_motion) if fixed else found.best_motion.copy()
+        best = found.best_motion.copy()
         best[:3, 3] = mm_to_length(best[:3, 3], unit)
         pose = ",".join(f"{v:.6g}" for v in transform_to_pose(best, "xyz_quat_wxyz", degrees=True))
         after = found.std_with_best

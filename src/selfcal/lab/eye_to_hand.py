@@ -65,13 +65,12 @@ def board_corners(world: FixedCameraWorld, rng: np.random.Generator, *, blur_px:
         The corners on the board (its own frame, millimetres), in OpenCV's order.
     """
     cols, rows, square = BOARD
-    mirrored = world.mirrored()
-    card, _ = board_on_points(mirrored, cols, rows, square)
+    card, _ = board_on_points(world, cols, rows, square)
     renderer = Renderer(world.K, world.image_size, distortion=world.distortion, supersample=supersample)
     wall = background_texture(world.image_size[::-1], rng)
     corners = np.full((len(world.names), cols * rows, 2), np.nan)
-    for s, T in enumerate(mirrored.T_base_flange):
-        image = renderer.render([card], T @ mirrored.T_flange_camera, blur_px=blur_px, noise=noise, rng=rng,
+    for s, T_scene_camera in enumerate(world.T_scene_camera):
+        image = renderer.render([card], T_scene_camera, blur_px=blur_px, noise=noise, rng=rng,
                                 background=wall)
         found, c = cv2.findChessboardCorners(image, (cols, rows))
         if found:

@@ -6,7 +6,8 @@ with the roles the recorded poses give, ``refined`` always per trial.
 
 Errors are signed, estimate minus truth: intrinsics in pixels; the hand-eye rotation as the rotation
 vector of ``R_true^T R_est`` about the camera axes (degrees) and its angle; the hand-eye translation
-(camera position in the flange frame) per axis and as a length. The same quantities are what
+(camera position in the mount frame: the flange's, or the base's for an eye-to-hand world) per axis and as a
+length. The same quantities are what
 :class:`~selfcal.result.Uncertainty` reports, so errors, standard errors and the Cramér-Rao
 bound line up parameter by parameter.
 """
@@ -20,7 +21,9 @@ from scipy.spatial.transform import Rotation
 
 from selfcal.errors import SelfcalError
 from selfcal.motions import MotionPlan
+from selfcal.noise import RobotNoise
 from selfcal.result import Uncertainty
+from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.world import World, noisy_observations
 from selfcal.solvers import METHODS
 from selfcal.solvers.options import Method, Options, options_for
@@ -36,13 +39,13 @@ QUANTITIES = (*SCALARS, "rotation_deg", "translation")
 BATCHED = {Method.SUN2017: solve_sun2017_batch, Method.LINEAR: solve_linear_batch}
 
 
-def errors_of(K: np.ndarray, T_flange_camera: np.ndarray, world: World) -> dict[str, float]:
-    """Signed errors of an estimate ``(K, T_flange_camera)`` against the world's truth (module docstring)."""
-    truth = world.K
+def errors_of(K: np.ndarray, T_mount_camera: np.ndarray, world: World | FixedCameraWorld) -> dict[str, float]:
+    """Signed errors of an estimate ``(K, T_mount_camera)`` against the world's truth (module docstring)."""
+    truth, T_true = world.K, world.T_mount_camera
     errors = {"fu": K[0, 0] - truth[0, 0], "fv": K[1, 1] - truth[1, 1], "skew": K[0, 1] - truth[0, 1],
               "u0": K[0, 2] - truth[0, 2], "v0": K[1, 2] - truth[1, 2]}
-    rotvec = Rotation.from_matrix(world.T_flange_camera[:3, :3].T @ T_flange_camera[:3, :3]).as_rotvec(degrees=True)
-    translation = T_flange_camera[:3, 3] - world.T_flange_camera[:3, 3]
+    rotvec = Rotation.from_matrix(T_true[:3, :3].T @ T_mount_camera[:3, :3]).as_rotvec(degrees=True)
+    translation = T_mount_camera[:3, 3] - T_true[:3, 3]
     for axis, r, t in zip("xyz", rotvec, translation):
         errors[f"rotation_{axis}_deg"], errors[f"translation_{axis}"] = float(r), float(t)
     errors["rotation_deg"] = float(np.linalg.norm(rotvec))
@@ -145,7 +148,7 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
                 continue
             finally:
                 progress()
-            result.errors.append(errors_of(calibration.K, calibration.T_flange_camera, world))
+            result.errors.append(errors_of(calibration.K, calibration.T_mount_camera, world))
             if calibration.uncertainty is not None:
                 result.std_errors.append(bound_of(calibration.uncertainty))
     return results
@@ -163,10 +166,11 @@ def simulate_trials(world: World, *, methods: dict, trials: int, rng: np.random.
     return run_trials([world], points, poses, methods=methods)
 
 
-def world_bound(world: World, *, image_noise_px: float, skew: bool = True,
-                robot_noise: tuple[float, float] | None = None, inverted_poses: bool = False) -> dict[str, float]:
-    """The Cramér-Rao bound of a world's geometry for every quantity (robot noise in mm and radians); for an
-    eye-to-hand world pass its mirrored world and ``inverted_poses=True``."""
-    return bound_of(cramer_rao_bound(world.K, world.T_flange_camera, world.points_base, world.T_base_flange,
-                                     pixel_noise_px=image_noise_px, skew=skew, robot_noise=robot_noise,
-                                     inverted_poses=inverted_poses))
+def world_bound(world: World | FixedCameraWorld, *, image_noise_px: float, skew: bool = True,
+                robot_noise: RobotNoise | tuple[float, float] | None = None) -> dict[str, float]:
+    """The Cramér-Rao bound of a world's geometry (millimetres) for every quantity, with the robot's noise
+    (millimetres and degrees) on the recorded flange poses, eye-in-hand or eye-to-hand."""
+    robot = RobotNoise.parse(robot_noise)
+    return bound_of(cramer_rao_bound(world.K, world.T_mount_camera, world.points_scene, world.T_base_flange,
+                                     pixel_noise_px=image_noise_px, skew=skew,
+                                     robot_noise=None if robot is None else robot.sigmas("mm"), setup=world.setup))

@@ -69,7 +69,7 @@ def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng,
     if position > 0 or rotation > 0:
         robot = (max(position, 1e-4), max(rotation, 1e-4))
         options["robot_noise"] = robot
-        bound = world_bound(world, image_noise_px=1e-3, robot_noise=(robot[0], np.radians(robot[1])))
+        bound = world_bound(world, image_noise_px=1e-3, robot_noise=robot)
     return _run_paper(bound, [world], points, poses, methods, options, progress)
 
 

@@ -22,6 +22,7 @@ from selfcal.geometry import make_transform
 from selfcal.lab.montecarlo import LevelResult, TrialResults, errors_of, run_trials, world_bound
 from selfcal.lab.opencv_board import HAND_EYE_METHODS, NO_DISTORTION, calibrate_with_board
 from selfcal.motions import Tolerances
+from selfcal.noise import RobotNoise
 from selfcal.sim.paper import paper_world
 from selfcal.sim.render import chessboard_texture
 from selfcal.sim.world import World, general_motion, noisy_observations
@@ -74,11 +75,9 @@ def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.G
     world, object_points = board_world(stations)
     points, poses = noisy_observations(world, trials, rng, image_noise_px=image_noise,
                                        motion_noise_mm=position_noise, rotation_noise_deg=rotation_noise)
-    result = LevelResult(bound=world_bound(world, image_noise_px=image_noise,
-                                           robot_noise=(position_noise, np.radians(rotation_noise))))
-    selfcal = {"sun2017": {}, "linear": {},
-               "refined": {"skew": True, "pixel_noise_px": image_noise,
-                           "robot_noise": (position_noise, rotation_noise)}}
+    robot = RobotNoise(position_noise, rotation_noise)
+    result = LevelResult(bound=world_bound(world, image_noise_px=image_noise, robot_noise=robot))
+    selfcal = {"sun2017": {}, "linear": {}, "refined": {"skew": True, "pixel_noise_px": image_noise, "robot_noise": robot}}
     chosen = {name: {"tolerances": VS_OPENCV_TOLERANCES, **options} for name, options in selfcal.items()
               if name in methods}
     result.methods.update(run_trials([world], points, poses, methods=chosen))

@@ -6,7 +6,7 @@ the user already has. Everything here works in millimetres; :mod:`selfcal.planni
 >>> from selfcal.planning import Bounds, Guesses, Target, make_plan
 >>> from selfcal.solvers.engine.model import ModelSpec
 >>> from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
->>> guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_flange_camera=paper_world().T_flange_camera,
+>>> guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_mount_camera=paper_world().T_flange_camera,
 ...                   points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
 >>> plan = make_plan(guesses, Bounds(max_translation_mm=40, max_rotation_deg=30), ModelSpec(pixel_noise_px=1.0),
 ...                  Target.parse("rot=0.05deg,t=1mm", 800.0), stations=8)

@@ -12,6 +12,7 @@ from selfcal.planning.candidates import Bounds
 from selfcal.planning.design import CandidatePools
 from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import Target, calibration_covariances, reported_std, station_information
+from selfcal.session import scene_mount_poses
 from selfcal.solvers.engine.model import ModelSpec
 
 #: Weak directions reported at most, and the share of a direction a parameter must carry to be named in it.
@@ -51,7 +52,7 @@ class PlanCheck:
         Which points each station was taken to see.
     weak : list of WeakDirection
     best_motion : numpy.ndarray or None, shape (4, 4)
-        The feasible flange pose (millimetres) whose addition lowers the criterion most.
+        The feasible flange pose ``T_base_flange`` (millimetres) whose addition lowers the criterion most.
     best_motion_kind : str or None
     std_with_best : dict or None
         The standard errors with it added.
@@ -65,11 +66,11 @@ class PlanCheck:
     std_with_best: dict | None
 
 
-def predicted_visibility(guesses: Guesses, T_base_flange: np.ndarray, points_px: np.ndarray) -> np.ndarray:
+def predicted_visibility(guesses: Guesses, T_scene_mount: np.ndarray, points_px: np.ndarray) -> np.ndarray:
     """Which points each station sees ``(S, N)``: the observed ones where a station has points, else those
     the guesses put inside the image and in front of the camera."""
     observed = np.all(np.isfinite(points_px), axis=2)
-    uv = guesses.project(T_base_flange)
+    uv = guesses.project(T_scene_mount)
     width, height = guesses.image_size
     with np.errstate(invalid="ignore"):
         predicted = ((uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5)
@@ -97,18 +98,18 @@ def weak_directions(covariance: np.ndarray, spec: ModelSpec, target: Target) -> 
 
 def check_poses(guesses: Guesses, T_base_flange: np.ndarray, points_px: np.ndarray, spec: ModelSpec, target: Target,
                 bounds: Bounds, rng: np.random.Generator | None = None) -> PlanCheck:
-    """Predict the accuracy of flange poses ``(S, 4, 4)`` (millimetres) whose points ``(S, N, 2)`` may be
-    missing (NaN at every point of a station: predicted from the guesses), and find the motion from the
-    guesses' reference that would help most within ``bounds``."""
+    """Predict the accuracy of the robot's flange poses ``(S, 4, 4)`` (millimetres) whose points ``(S, N, 2)``
+    may be missing (NaN at every point of a station: predicted from the guesses), and find the flange pose from
+    the guesses' reference that would help most within ``bounds``."""
     with threadpool_limits(1, user_api="blas"):
-        return _check_poses(guesses, T_base_flange, points_px, spec, target, bounds,
-                            np.random.default_rng(2017) if rng is None else rng)
+        return _check_poses(guesses, scene_mount_poses(T_base_flange, guesses.setup), points_px, spec, target,
+                            bounds, np.random.default_rng(2017) if rng is None else rng)
 
 
-def _check_poses(guesses, T_base_flange, points_px, spec, target, bounds, rng) -> PlanCheck:
-    visible = predicted_visibility(guesses, T_base_flange, points_px)
+def _check_poses(guesses, T_scene_mount, points_px, spec, target, bounds, rng) -> PlanCheck:
+    visible = predicted_visibility(guesses, T_scene_mount, points_px)
     n_cal = len(spec.calibration_names)
-    total = station_information(guesses, T_base_flange, spec, visible).sum(axis=0)
+    total = station_information(guesses, T_scene_mount, spec, visible).sum(axis=0)
     covariance = calibration_covariances(total, n_cal)
     pools = CandidatePools(guesses, bounds, rng)
     candidates, kinds = pools.poses["any"], pools.kinds_of("any")
@@ -117,6 +118,7 @@ def _check_poses(guesses, T_base_flange, points_px, spec, target, bounds, rng) -
         weights = target.weights(spec)
         with_each = calibration_covariances(total + station_information(guesses, candidates, spec), n_cal)
         k = int(np.argmin(np.einsum("cii,i->c", with_each, weights)))
-        best, best_kind, best_std = candidates[k], str(kinds[k]), reported_std(with_each[k], spec)
+        best, best_kind, best_std = (scene_mount_poses(candidates[k], guesses.setup), str(kinds[k]),
+                                     reported_std(with_each[k], spec))
     return PlanCheck(reported_std(covariance, spec), visible, weak_directions(covariance, spec, target), best,
                      best_kind, best_std)

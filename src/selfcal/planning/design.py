@@ -27,7 +27,7 @@ from selfcal.planning.guesses import DEPTH_ERROR, FOCAL_ERROR, MOUNT_ERROR_DEG, 
 from selfcal.planning.information import Target, calibration_covariances, reported_std, station_information
 from selfcal.planning.linear_prediction import sun2017_covariances
 from selfcal.motions import MotionPlan, Tolerances
-from selfcal.session import Session
+from selfcal.session import Session, scene_mount_poses
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.judge.plan import NEAR_DEGENERATE_DEG, check_linear_plan
 
@@ -55,8 +55,8 @@ class Design:
 
     Attributes
     ----------
-    T_base_flange : numpy.ndarray, shape (S, 4, 4)
-        The flange poses, the reference first, millimetres.
+    T_scene_mount : numpy.ndarray, shape (S, 4, 4)
+        The mount's poses in the scene frame (the flange poses eye-in-hand), the reference first, millimetres.
     kinds : tuple of str
         ``reference``, ``translation`` or ``general`` (a rotation plus a translation) per station.
     spec : ModelSpec
@@ -67,7 +67,7 @@ class Design:
         The design criterion (sum of squared ratios to the target).
     """
 
-    T_base_flange: np.ndarray
+    T_scene_mount: np.ndarray
     kinds: tuple[str, ...]
     spec: ModelSpec
     std: dict
@@ -138,10 +138,10 @@ class CandidatePools:
 
     def neighbours(self, pose: np.ndarray, kind: str, rng: np.random.Generator, scale: float) -> np.ndarray:
         """Feasible random neighbours of ``pose`` of the same kind (a translation stays one)."""
-        reference = self.guesses.T_base_flange_reference
+        reference = self.guesses.T_scene_mount_reference
         near = perturb(np.repeat(pose[None], NEIGHBOURS, axis=0), rng, scale * self.bounds.max_rotation_deg,
                        scale * self.bounds.max_translation_mm, rotate=kind != "translation")
-        near = clip_shift(near, reference, self.bounds.max_translation_mm, self.bounds.mirrored)
+        near = clip_shift(near, self.guesses, self.bounds.max_translation_mm)
         if kind != "translation":
             near = near[turn_deg(near, reference) >= self.min_turn_deg]
         return near[feasible(near, self.guesses, self.scenarios, self.bounds)]
@@ -279,7 +279,7 @@ def plan_design(guesses: Guesses, bounds: Bounds, spec: ModelSpec, target: Targe
     min_turn = MIN_PROTOCOL_TURN * bounds.max_rotation_deg if protocol == "sun2017" else 0.0
     pools = CandidatePools(guesses, bounds, rng, min_turn)
     pools.check(slots)
-    reference = guesses.T_base_flange_reference
+    reference = guesses.T_scene_mount_reference
 
     bound_score = _BoundScore(guesses, spec, target)
     chosen, kinds = [reference], ["reference"]
@@ -297,7 +297,7 @@ def plan_design(guesses: Guesses, bounds: Bounds, spec: ModelSpec, target: Targe
     poses = np.array(chosen)
     _check_not_degenerate(poses, guesses)
     covariance = bound_score.covariance(poses)
-    return Design(T_base_flange=poses, kinds=tuple(kinds), spec=spec,
+    return Design(T_scene_mount=poses, kinds=tuple(kinds), spec=spec,
                   std=reported_std(covariance, spec),
                   criterion=float(np.einsum("ii,i->", covariance, bound_score.weights)))
 
@@ -305,7 +305,8 @@ def plan_design(guesses: Guesses, bounds: Bounds, spec: ModelSpec, target: Targe
 def _check_not_degenerate(poses: np.ndarray, guesses: Guesses) -> None:
     """Refuse a plan that the linear methods would refuse: the criterion avoids it, but a plan is checked
     before the robot moves."""
-    session = Session.from_arrays(poses, guesses.project(poses), length_unit="mm", image_size=guesses.image_size)
+    session = Session.from_arrays(scene_mount_poses(poses, guesses.setup), guesses.project(poses), length_unit="mm",
+                                  image_size=guesses.image_size, setup=guesses.setup)
     check_linear_plan(MotionPlan.of(session, Tolerances()))
 
 

@@ -1,6 +1,6 @@
 """The Fisher information that each candidate station adds, and the design criterion on the bound.
 
-The calibration parameters and the scene points (the :class:`~selfcal.solvers.model.ReprojectionModel`
+The calibration parameters and the scene points (the :class:`~selfcal.solvers.engine.model.ReprojectionModel`
 layout, ``n = n_calibration + 3 N``) are shared by all stations, so a design's information is the sum of
 its stations' ``(n, n)`` blocks. With robot noise every station also has its own pose correction with a
 Gaussian prior; it is eliminated station by station (a Schur complement), so the sum still holds. The
@@ -9,12 +9,13 @@ Cramér-Rao covariance of the calibration is the calibration block of the invers
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.planning.guesses import Guesses
+from selfcal.session import scene_mount_poses
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.engine.uncertainty import reporting_names
 
@@ -23,7 +24,7 @@ from selfcal.solvers.engine.uncertainty import reporting_names
 RIDGE = 1e-10
 
 
-def station_information(guesses: Guesses, T_base_flange: np.ndarray, spec: ModelSpec,
+def station_information(guesses: Guesses, T_scene_mount: np.ndarray, spec: ModelSpec,
                         visible: np.ndarray | None = None) -> np.ndarray:
     """Each station's Fisher information about the calibration and the points, ``(C, n, n)``.
 
@@ -31,19 +32,20 @@ def station_information(guesses: Guesses, T_base_flange: np.ndarray, spec: Model
     ----------
     guesses : Guesses
         The truth the information is evaluated at.
-    T_base_flange : numpy.ndarray, shape (C, 4, 4)
-        The stations' flange poses, millimetres.
+    T_scene_mount : numpy.ndarray, shape (C, 4, 4)
+        The stations' mount poses in the scene frame, millimetres.
     spec : ModelSpec
-        Free parameters and noise (robot noise in millimetres and radians).
+        Free parameters and noise (robot noise in millimetres and radians); its setup is the guesses'.
     visible : numpy.ndarray of bool, shape (C, N), optional
         Which points each station sees (default: all).
     """
-    C, N = len(T_base_flange), len(guesses.points_camera)
+    C, N = len(T_scene_mount), len(guesses.points_camera)
     visible = np.ones((C, N), dtype=bool) if visible is None else np.asarray(visible, dtype=bool)
     station, point = np.divmod(np.arange(C * N), N)
-    observations = Observations(station, point, np.zeros((C * N, 2)), np.asarray(T_base_flange), N)
-    model = ReprojectionModel(spec, observations, guesses.T_flange_camera[:3, :3])
-    x = model.pack(guesses.K, guesses.distortion, guesses.T_flange_camera, guesses.points_base)
+    observations = Observations(station, point, np.zeros((C * N, 2)), scene_mount_poses(T_scene_mount, guesses.setup),
+                                N)
+    model = ReprojectionModel(replace(spec, setup=guesses.setup), observations, guesses.T_mount_camera[:3, :3])
+    x = model.pack(guesses.K, guesses.distortion, guesses.T_mount_camera, guesses.points_scene)
     blocks = model.jacobian_blocks(x)
     n_cal = model.n_calibration
     rows = np.zeros((C * N, 2, n_cal + 3 * N))

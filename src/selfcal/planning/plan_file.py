@@ -20,8 +20,7 @@ with a ``plan`` block that records how it was made and what it predicts.
 
 The ``points_camera`` are relative to the reference station's flange pose, so the reference pose is the
 reference station's ``flange_pose``. A plan of an eye-to-hand session (``setup: eye-to-hand``) has
-``T_base_camera`` in the place of ``T_flange_camera``; its :meth:`PlanFile.guesses` are those of the mirrored
-session (:meth:`selfcal.session.Session.mirrored`), which the planner works in.
+``T_base_camera`` in the place of ``T_flange_camera``.
 """
 
 from __future__ import annotations
@@ -33,7 +32,6 @@ import numpy as np
 
 from selfcal.camera import Distortion
 from selfcal.errors import InputError
-from selfcal.geometry import invert_transform
 from selfcal.plain import matrix_to_list
 from selfcal.io.session_file import session_from_dict, session_to_dict
 from selfcal.io.structured import read_structured_file, write_structured_file
@@ -51,7 +49,7 @@ class PlanFile:
     plan: dict | None
 
     def guesses(self) -> Guesses:
-        """The guesses the plan was made with, in millimetres (of the mirrored session for eye-to-hand)."""
+        """The guesses the plan was made with, in millimetres."""
         if self.plan is None or "guesses" not in self.plan:
             mount = " (T_base_camera)" if self.session.setup == Setup.EYE_TO_HAND else ""
             raise InputError(f"{self.session.label()}: not a plan (no 'plan.guesses' block); give the guesses as "
@@ -72,10 +70,9 @@ def _float_array(value, shape, where: str) -> np.ndarray:
 
 
 def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
-    """The ``plan.guesses`` block of a plan file as :class:`Guesses` in millimetres; of an eye-to-hand session,
-    those of its mirrored session (the mount is ``T_base_camera``, the reference pose inverted)."""
-    fixed = session.setup == Setup.EYE_TO_HAND
-    mount = "T_base_camera" if fixed else "T_flange_camera"
+    """The ``plan.guesses`` block of a plan file as :class:`Guesses` in millimetres (the mount is
+    ``T_base_camera`` for an eye-to-hand session)."""
+    mount = f"T_{session.setup.mount_frame}_camera"
     if not isinstance(data, dict):
         raise InputError(f"{where}: a mapping with intrinsics, {mount} and points_camera")
     try:
@@ -91,22 +88,20 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
     T[:3, 3] *= scale
     reference = session.stations[session.reference_index].T_base_flange.copy()
     reference[:3, 3] *= scale
-    if fixed:
-        reference = invert_transform(reference)
-    return Guesses(K=K, image_size=session.image_size, T_flange_camera=T, points_camera=points * scale,
-                   T_base_flange_reference=reference, distortion=distortion)
+    return Guesses(K=K, image_size=session.image_size, T_mount_camera=T, points_camera=points * scale,
+                   T_base_flange_reference=reference, distortion=distortion, setup=session.setup)
 
 
-def guesses_to_dict(guesses: Guesses, length_unit: str, setup: Setup = Setup.EYE_IN_HAND) -> dict:
+def guesses_to_dict(guesses: Guesses, length_unit: str) -> dict:
     """The ``plan.guesses`` block, lengths in ``length_unit`` (the mount named ``T_base_camera`` for
-    eye-to-hand, whose guesses are the mirrored session's)."""
+    eye-to-hand)."""
     scale = mm_to_length(1.0, length_unit)
-    T = guesses.T_flange_camera.copy()
+    T = guesses.T_mount_camera.copy()
     T[:3, 3] *= scale
     K = guesses.K
     return {"intrinsics": {"fu": float(K[0, 0]), "fv": float(K[1, 1]), "u0": float(K[0, 2]), "v0": float(K[1, 2])},
             "distortion": guesses.distortion.as_dict(),
-            "T_base_camera" if setup == Setup.EYE_TO_HAND else "T_flange_camera": matrix_to_list(T),
+            f"T_{guesses.setup.mount_frame}_camera": matrix_to_list(T),
             "points_camera": matrix_to_list(guesses.points_camera * scale)}
 
 

@@ -12,7 +12,7 @@ from selfcal.planning.design import Design, meets, plan_design, smallest_design
 from selfcal.planning.guesses import Guesses
 from selfcal.planning.information import Target, reported_std
 from selfcal.planning.linear_prediction import sun2017_covariances
-from selfcal.session import Session
+from selfcal.session import Session, scene_mount_poses
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.units import mm_to_length
 
@@ -60,12 +60,14 @@ class Plan:
         return names
 
     def session(self, length_unit: str, point_names: tuple[str, ...] = ()) -> Session:
-        """The plan as a session of flange poses in ``length_unit`` whose points are not yet filled (NaN)."""
-        poses = self.design.T_base_flange.copy()
+        """The plan as a session of the robot's flange poses in ``length_unit`` whose points are not yet filled
+        (NaN)."""
+        poses = scene_mount_poses(self.design.T_scene_mount, self.guesses.setup)
         poses[:, :3, 3] = mm_to_length(poses[:, :3, 3], length_unit)
         S, N = len(poses), len(self.guesses.points_camera)
         return Session.from_arrays(poses, np.full((S, N, 2), np.nan), length_unit=length_unit,
-                                   image_size=self.guesses.image_size, names=self.names, point_names=point_names)
+                                   image_size=self.guesses.image_size, names=self.names, point_names=point_names,
+                                   setup=self.guesses.setup)
 
 
 def make_plan(guesses: Guesses, bounds: Bounds, spec: ModelSpec, target: Target, *, protocol: str = "free",
@@ -87,7 +89,7 @@ def _make_plan(guesses, bounds, spec, target, protocol, stations, search_target,
             met = meets(design.std, target)
     sun2017_std = None
     if protocol == "sun2017":
-        covariance = sun2017_covariances(guesses, design.T_base_flange[None], list(design.kinds),
+        covariance = sun2017_covariances(guesses, design.T_scene_mount[None], list(design.kinds),
                                          spec.pixel_noise_px)[0]
         sun2017_std = reported_std(covariance, ModelSpec(skew=True))
     return Plan(design, guesses, bounds, protocol, target, met, sun2017_std)

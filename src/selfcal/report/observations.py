@@ -10,7 +10,7 @@ import numpy as np
 from selfcal.camera import project
 from selfcal.geometry import invert_transform
 from selfcal.result import Calibration
-from selfcal.session import Session, Setup
+from selfcal.session import Session
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,7 @@ def observations_of(session: Session, calibration: Calibration) -> Observations:
     points = calibration.points_scene
     if points is None or len(points) != session.n_points:
         points = np.full((session.n_points, 3), np.nan)
-    # eye-to-hand through its mirrored session: T_camera_flange = inv(inv(T_base_flange) @ T_base_camera)
-    poses = session.mirrored().T_base_flange if session.setup == Setup.EYE_TO_HAND else session.T_base_flange
-    T_camera_scene = invert_transform(poses @ calibration.T_mount_camera)
+    T_camera_scene = invert_transform(session.T_scene_mount @ calibration.T_mount_camera)
     predicted = project(calibration.K, calibration.distortion, T_camera_scene, np.nan_to_num(points))
     predicted[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
     out = {(o.station, o.point) for o in (calibration.fit.outliers if calibration.fit else ())}

@@ -5,8 +5,8 @@ flange poses). Its image points come from a forward model of its own,
 
     p_camera = inv(T_base_camera) @ T_base_flange @ p_flange,    (u, v) = K p_camera / z,
 
-written in the eye-to-hand form, not through the mirrored eye-in-hand session the solvers use, so that a
-mistake in the mirroring cannot cancel out.
+written in the eye-to-hand form, not through the mount and scene frames the solvers use, so that a mistake in
+that mapping cannot cancel out.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.session import Session, Setup
-from selfcal.sim.world import World, noisy_observations, pixels_of, points_in_view, random_unit
+from selfcal.sim.world import noisy_observations, pixels_of, points_in_view, random_unit
 from selfcal.units import mm_to_length
 
 
@@ -54,6 +54,24 @@ class FixedCameraWorld:
     image_size: tuple[int, int] = (1000, 1000)
     distortion: dict = field(default_factory=dict)
 
+    setup = Setup.EYE_TO_HAND
+
+    @property
+    def T_mount_camera(self) -> np.ndarray:
+        """The camera in the frame it is fixed in (:class:`~selfcal.session.Setup`): ``T_base_camera``."""
+        return self.T_base_camera
+
+    @property
+    def points_scene(self) -> np.ndarray:
+        """The points in the frame they are fixed in: ``points_flange``."""
+        return self.points_flange
+
+    @property
+    def T_scene_camera(self) -> np.ndarray:
+        """The camera at every station in the marks' frame, ``(S, 4, 4)``: ``T_flange_camera = inv(T_base_flange)
+        @ T_base_camera``."""
+        return invert_transform(self.T_base_flange) @ self.T_base_camera
+
     def points_camera(self) -> np.ndarray:
         """The marks in the camera frame at every station, ``(S, N, 3)``."""
         T_camera_flange = np.linalg.inv(self.T_base_camera) @ self.T_base_flange
@@ -81,14 +99,6 @@ class FixedCameraWorld:
         poses[:, :3, 3] *= mm_to_length(1.0, length_unit)
         return Session.from_arrays(poses, points_px, length_unit=length_unit, image_size=self.image_size,
                                    names=list(self.names), images=images, setup=Setup.EYE_TO_HAND)
-
-    def mirrored(self) -> World:
-        """The eye-in-hand world the solvers see (:meth:`selfcal.session.Session.mirrored`): ``T_base_camera`` as
-        the mount, the marks as the scene points, the flange poses inverted. For the Cramér-Rao bound (with
-        ``inverted_poses=True`` when the robot's noise enters) and for rendering."""
-        return World(K=self.K, T_flange_camera=self.T_base_camera, points_base=self.points_flange,
-                     T_base_flange=invert_transform(self.T_base_flange), names=self.names, kinds=self.kinds,
-                     image_size=self.image_size, distortion=dict(self.distortion))
 
 
 def random_fixed_camera_world(rng: np.random.Generator, *, n_points: int = 3, n_translations: int = 3,

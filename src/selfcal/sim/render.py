@@ -115,12 +115,12 @@ def sticker_cards(world: World, feature: str, *, size_mm: float = 20.0, dark: bo
     Its image axes follow the reference camera's, so the texture appears upright in the reference view.
     The feature's centre is exactly the world point.
     """
-    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
-    camera_centre = T_base_camera[:3, 3]
-    camera_x, camera_y = T_base_camera[:3, 0], T_base_camera[:3, 1]
+    T_scene_camera = world.T_scene_camera[0]
+    camera_centre = T_scene_camera[:3, 3]
+    camera_x, camera_y = T_scene_camera[:3, 0], T_scene_camera[:3, 1]
     texture = feature_texture(feature, size_mm, dark=dark)
     cards = []
-    for p in world.points_base:
+    for p in world.points_scene:
         T = _look_at(p, camera_centre - p, -camera_y)
         if T[:3, 0] @ camera_x < 0:  # keep the texture's x axis along the camera's x axis
             T[:3, :2] *= -1
@@ -138,12 +138,12 @@ def board_card(T_base_card: np.ndarray, cols: int, rows: int, square_mm: float) 
 
 def board_on_points(world: World, cols: int, rows: int, square_mm: float) -> tuple[Card, np.ndarray]:
     """A chessboard centred on the world's points, facing the reference camera (its x along the camera's x),
-    and its inner corners ``(cols * rows, 3)``, both in the world's base frame (the flange frame of a mirrored
-    eye-to-hand world: a board on the gripper where the marks are)."""
-    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
-    centre = world.points_base.mean(axis=0)
-    T = _look_at(centre, T_base_camera[:3, 3] - centre, -T_base_camera[:3, 1])
-    if T[:3, 0] @ T_base_camera[:3, 0] < 0:
+    and its inner corners ``(cols * rows, 3)``, both in the frame the world's points are fixed in (the flange frame
+    of an eye-to-hand world: a board on the gripper where the marks are)."""
+    T_scene_camera = world.T_scene_camera[0]
+    centre = world.points_scene.mean(axis=0)
+    T = _look_at(centre, T_scene_camera[:3, 3] - centre, -T_scene_camera[:3, 1])
+    if T[:3, 0] @ T_scene_camera[:3, 0] < 0:
         T[:3, :2] *= -1
     width, height = (cols + 2) * square_mm, (rows + 2) * square_mm  # chessboard_texture's card, half-square margins
     T[:3, 3] = centre - T[:3, :2] @ np.array([width / 2, height / 2])
@@ -157,28 +157,29 @@ def background_card(world: World, rng: np.random.Generator, *, distance_factor: 
     It sits ``distance_factor`` times the points' mean depth away and is ``size_factor`` times that depth
     across, so it fills the view of every station; its texture moves with the scene like a real wall.
     """
-    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
-    centre = T_base_camera[:3, 3]
-    axis = T_base_camera[:3, 2]
-    depth = float(np.mean((world.points_base - centre) @ axis))
+    T_scene_camera = world.T_scene_camera[0]
+    centre = T_scene_camera[:3, 3]
+    axis = T_scene_camera[:3, 2]
+    depth = float(np.mean((world.points_scene - centre) @ axis))
     size = size_factor * depth * distance_factor
     origin = centre + axis * depth * distance_factor
-    T = _look_at(origin, -axis, -T_base_camera[:3, 1])
+    T = _look_at(origin, -axis, -T_scene_camera[:3, 1])
     T[:3, 3] = origin - T[:3, :2] @ np.array([size / 2, size / 2])
     return Card(T, (size, size), background_texture((texels, texels), rng))
 
 
-def gripper_card(world: World, rng: np.random.Generator, *, behind_mm: float = 30.0, texels: int = 512) -> Card:
-    """A textured plate just behind the points of a mirrored eye-to-hand world (fixed to the flange, like the
-    gripper the marks are on), facing the reference camera and wide enough to hold every mark."""
-    T_base_camera = world.T_base_flange[0] @ world.T_flange_camera
-    centre, axis = T_base_camera[:3, 3], T_base_camera[:3, 2]
-    offsets = world.points_base - centre
+def gripper_card(world: FixedCameraWorld, rng: np.random.Generator, *, behind_mm: float = 30.0,
+                 texels: int = 512) -> Card:
+    """A textured plate just behind the marks of an eye-to-hand world (fixed to the flange, like the gripper the
+    marks are on), facing the reference camera and wide enough to hold every mark; in the flange frame."""
+    T_scene_camera = world.T_scene_camera[0]
+    centre, axis = T_scene_camera[:3, 3], T_scene_camera[:3, 2]
+    offsets = world.points_scene - centre
     depth = float((offsets @ axis).max()) + behind_mm
     lateral = offsets - np.outer(offsets @ axis, axis)
     middle = centre + lateral.mean(axis=0) + axis * depth
     size = 2.0 * float(np.linalg.norm(lateral - lateral.mean(axis=0), axis=1).max()) * 1.5 + 100.0
-    T = _look_at(middle, -axis, -T_base_camera[:3, 1])
+    T = _look_at(middle, -axis, -T_scene_camera[:3, 1])
     T[:3, 3] = middle - T[:3, :2] @ np.array([size / 2, size / 2])
     return Card(T, (size, size), background_texture((texels, texels), rng, contrast=0.25))
 
@@ -298,10 +299,11 @@ class Renderer:
         return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
-def project_world_points(world: World, points_base: np.ndarray) -> np.ndarray:
-    """True (distorted) pixel positions ``(S, N, 2)`` of base-frame points through the world's camera."""
-    T_camera_base = invert_transform(world.T_base_flange @ world.T_flange_camera)
-    return project(world.K, Distortion.from_dict(world.distortion), T_camera_base, points_base)
+def project_world_points(world: World | FixedCameraWorld, points_scene: np.ndarray) -> np.ndarray:
+    """True (distorted) pixel positions ``(S, N, 2)`` of points in the world's scene frame (where its points are
+    fixed) through the world's camera."""
+    T_camera_scene = invert_transform(world.T_scene_camera)
+    return project(world.K, Distortion.from_dict(world.distortion), T_camera_scene, points_scene)
 
 
 def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rings", sticker_mm: float = 30.0,
@@ -309,9 +311,10 @@ def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rin
                  cards: list[Card] | None = None, image_format: str = "png") -> list:
     """Render every station of ``world``: by default a sticker at each point and a textured wall behind.
 
-    An eye-to-hand world (:class:`~selfcal.sim.fixed_camera.FixedCameraWorld`) is rendered as its mirrored
-    world, the stickers on a textured gripper plate fixed to the flange (``cards`` then in the flange frame),
-    and the wall behind fixed in the cell: the same background image at every station.
+    Cards are in the frame the world's points are fixed in. An eye-to-hand world
+    (:class:`~selfcal.sim.fixed_camera.FixedCameraWorld`) has its stickers on a textured gripper plate fixed to
+    the flange (``cards`` then in the flange frame), and the wall behind fixed in the cell: the same background
+    image at every station.
 
     Writes ``<folder>/<station>.<image_format>`` (8-bit grayscale; ``png``, or ``jpg`` at quality 90, a third
     of the size) and returns the paths, in station order.
@@ -322,7 +325,6 @@ def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rin
     folder.mkdir(parents=True, exist_ok=True)
     background = 0.5
     if isinstance(world, FixedCameraWorld):
-        world = world.mirrored()
         background = background_texture(world.image_size[::-1], rng)
         if cards is None:
             cards = sticker_cards(world, feature, size_mm=sticker_mm) + [gripper_card(world, rng)]
@@ -330,8 +332,8 @@ def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rin
         cards = sticker_cards(world, feature, size_mm=sticker_mm) + [background_card(world, rng)]
     renderer = Renderer(world.K, world.image_size, distortion=world.distortion, supersample=supersample)
     paths = []
-    for name, T_base_flange in zip(world.names, world.T_base_flange):
-        image = renderer.render(cards, T_base_flange @ world.T_flange_camera, blur_px=blur_px, noise=noise, rng=rng,
+    for name, T_scene_camera in zip(world.names, world.T_scene_camera):
+        image = renderer.render(cards, T_scene_camera, blur_px=blur_px, noise=noise, rng=rng,
                                 background=background)
         path = folder / f"{name}.{image_format}"
         cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, 90] if image_format == "jpg" else [])

@@ -75,12 +75,12 @@ def plan_world(planned: PlanFile) -> World | FixedCameraWorld:
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], session.length_unit)
     kinds = (planned.plan or {}).get("kinds") or {}
-    if session.setup == Setup.EYE_TO_HAND:  # the guesses are the mirrored session's: its mount, its points
-        return FixedCameraWorld(K=guesses.K, T_base_camera=guesses.T_flange_camera, points_flange=guesses.points_base,
+    if session.setup == Setup.EYE_TO_HAND:
+        return FixedCameraWorld(K=guesses.K, T_base_camera=guesses.T_mount_camera, points_flange=guesses.points_scene,
                                 T_base_flange=poses, names=tuple(session.names),
                                 kinds=tuple(str(kinds.get(name, "general")) for name in session.names),
                                 image_size=session.image_size, distortion=guesses.distortion.as_dict())
-    return World(K=guesses.K, T_flange_camera=guesses.T_flange_camera, points_base=guesses.points_base,
+    return World(K=guesses.K, T_flange_camera=guesses.T_mount_camera, points_base=guesses.points_scene,
                  T_base_flange=poses, names=tuple(session.names),
                  kinds=tuple(str(kinds.get(name, "general")) for name in session.names), image_size=session.image_size,
                  distortion=guesses.distortion.as_dict(), notes={"scene": "plan", "plan": session.label()})

@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
-from selfcal.session import Session
+from selfcal.session import Session, Setup
 from selfcal.units import mm_to_length
 
 
@@ -57,6 +57,23 @@ class World:
     image_size: tuple[int, int] = (1000, 1000)
     distortion: dict = field(default_factory=dict)
     notes: dict = field(default_factory=dict)
+
+    setup = Setup.EYE_IN_HAND
+
+    @property
+    def T_mount_camera(self) -> np.ndarray:
+        """The camera in the frame it is fixed in (:class:`~selfcal.session.Setup`): ``T_flange_camera``."""
+        return self.T_flange_camera
+
+    @property
+    def points_scene(self) -> np.ndarray:
+        """The points in the frame they are fixed in: ``points_base``."""
+        return self.points_base
+
+    @property
+    def T_scene_camera(self) -> np.ndarray:
+        """The camera at every station in the points' frame, ``(S, 4, 4)``: ``T_base_camera``."""
+        return self.T_base_flange @ self.T_flange_camera
 
     def points_camera(self) -> np.ndarray:
         """Scene points in each station's camera frame, ``(S, N, 3)`` millimetres."""

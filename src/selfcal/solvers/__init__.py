@@ -23,8 +23,7 @@ from selfcal.solvers.refined.screening import solve_refined_screened
 from selfcal.solvers.linear.sun2017 import solve_sun2017
 from selfcal.solvers.judge.verdict import evaluate_residuals, judge
 
-#: Every method by name, each ``(session, plan, options) -> Calibration`` of an eye-in-hand session (``calibrate``
-#: hands them an eye-to-hand session mirrored).
+#: Every method by name, each ``(session, plan, options) -> Calibration``.
 METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined_screened}
 DEFAULT_METHOD = Method.REFINED
 
@@ -64,24 +63,21 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
         options = options_for(method, **values)
     elif values:
         options = replace(options, **values)
-    # Eye-to-hand is solved as the eye-in-hand session of the inverted poses (Session.mirrored): its
-    # "T_flange_camera" is T_base_camera, its "points_base" the points in the flange frame.
-    solved = session.mirrored() if session.setup == Setup.EYE_TO_HAND else session
-    plan = MotionPlan.of(solved, options.tolerances)
+    plan = MotionPlan.of(session, options.tolerances)
     # The systems solved are small (the points eliminated): a multi-threaded BLAS spends more time waking its
     # threads than working on them (a 186 x 186 Cholesky: 1.2 ms on two threads, 0.17 ms on one).
     try:
         with threadpool_limits(1, user_api="blas"):
-            calibration = METHODS[method](solved, plan, options)
+            calibration = METHODS[method](session, plan, options)
     except DegenerateError as error:
-        if solved is session:
+        if session.setup != Setup.EYE_TO_HAND:
             raise
         raise DegenerateError(f"{error} ({EYE_TO_HAND_TERMS})") from None
     calibration = replace(calibration, setup=session.setup)
     if calibration.residuals is None:
-        residuals, points = evaluate_residuals(solved, calibration)
+        residuals, points = evaluate_residuals(session, calibration)
         calibration = replace(calibration, residuals=residuals, points_scene=points)
-    warnings = plan_warnings(solved, plan, calibration, options.pixel_noise_px)
+    warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
     verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
                    verdict_reasons=tuple(reasons), image_size=tuple(session.image_size),

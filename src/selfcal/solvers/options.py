@@ -15,7 +15,7 @@ import numpy as np
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import InputError, parse_choice
 from selfcal.motions import Tolerances
-from selfcal.noise import PIXEL_NOISE_PX, Loss
+from selfcal.noise import AUTO, PIXEL_NOISE_PX, Loss, NoiseModel, RobotNoise
 from selfcal.solvers.judge.verdict import Thresholds
 
 class Method(StrEnum):
@@ -67,7 +67,7 @@ class Options:
 #: ``RefineOptions.distortion`` value: choose the lens model from the data.
 AUTO_DISTORTION = "auto"
 #: ``RefineOptions.robot_noise`` value: estimate the image and robot noise from the data.
-AUTO_ROBOT_NOISE = "auto"
+AUTO_ROBOT_NOISE = AUTO
 
 
 @dataclass(frozen=True)
@@ -84,11 +84,12 @@ class RefineOptions(Options):
     loss : Loss
         Robust loss; ``loss_scale_px`` is its scale in pixels.
     loss_scale_px : float
-    robot_noise : tuple of float, "auto" or None
-        ``(position sigma in mm, rotation sigma in degrees)`` of the recorded flange poses; each station's
-        pose then gets a correction with a Gaussian prior, and the covariance includes that noise.
-        ``"auto"`` (the default): these and the image noise estimated from the data
-        (:mod:`selfcal.solvers.refined.noise`); None (or ``"none"``): the poses taken as exact.
+    robot_noise : RobotNoise, "auto" or None
+        The recorded flange poses' noise (:class:`~selfcal.noise.RobotNoise`: millimetres and degrees, whatever
+        the session's length unit; a ``(mm, deg)`` pair or ``"MM,DEG"`` is read as one); each station's pose then
+        gets a correction with a Gaussian prior, and the covariance includes that noise. ``"auto"`` (the
+        default): it and the image noise estimated from the data (:mod:`selfcal.solvers.refined.noise`); None
+        (or ``"none"``): the poses taken as exact.
     prior : Prior or None
         Start from these intrinsics and hand-eye transform instead of the linear method.
     """
@@ -97,7 +98,7 @@ class RefineOptions(Options):
     distortion: DistortionModel | str = AUTO_DISTORTION
     loss: Loss = Loss.LINEAR
     loss_scale_px: float = 1.0
-    robot_noise: tuple[float, float] | str | None = AUTO_ROBOT_NOISE
+    robot_noise: RobotNoise | str | None = AUTO_ROBOT_NOISE
     prior: Prior | None = None
 
     @classmethod
@@ -114,23 +115,16 @@ class RefineOptions(Options):
                 object.__setattr__(self, "distortion", DistortionModel.parse(self.distortion))
             except InputError as error:
                 raise InputError(f"{error} or {AUTO_DISTORTION} (chosen from the data)") from None
-        object.__setattr__(self, "loss", Loss.parse(self.loss))
         if not isinstance(self.skew, (bool, np.bool_)):
             raise InputError(f"skew must be True (estimated) or False (fixed at 0), got {self.skew!r}")
-        if not 0 < self.loss_scale_px < np.inf:
-            raise InputError(f"the loss scale must be positive and finite, got {self.loss_scale_px}")
-        if self.robot_noise == "none":
-            object.__setattr__(self, "robot_noise", None)
-        if self.robot_noise is not None and self.robot_noise != AUTO_ROBOT_NOISE:
-            try:
-                if isinstance(self.robot_noise, str):
-                    raise ValueError(self.robot_noise)
-                sigma_mm, sigma_deg = (float(v) for v in self.robot_noise)
-            except (TypeError, ValueError):
-                sigma_mm = sigma_deg = np.nan
-            if not (0 < sigma_mm < np.inf and 0 < sigma_deg < np.inf):
-                raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), {AUTO_ROBOT_NOISE} or none, got "
-                                 f"{self.robot_noise}")
+        noise = self.noise  # the noise parsed once: the loss, its scale and the robot's noise checked
+        object.__setattr__(self, "loss", noise.loss)
+        object.__setattr__(self, "robot_noise", noise.robot)
+
+    @property
+    def noise(self) -> NoiseModel:
+        """The noise the observations are weighted with."""
+        return NoiseModel(self.pixel_noise_px, self.robot_noise, self.loss, self.loss_scale_px)
 
 
 #: The options type of each method.

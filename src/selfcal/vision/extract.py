@@ -30,9 +30,8 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.geometry import invert_transform
 from selfcal.motions import MotionKind, classify_poses
-from selfcal.session import Session, Setup
+from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.vision.progress import progress
 from selfcal.vision.board_tracking import track_board
@@ -114,8 +113,8 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     mask : pathlib.Path, optional
         Regions where no natural feature may be taken (:mod:`selfcal.vision.masks`); ``features`` only.
     setup : Setup or str
-        ``eye-to-hand``: the points are on the gripper and the camera is fixed. The points are tracked in the
-        mirrored session (the poses inverted, :meth:`selfcal.session.Session.mirrored`), where the tracking's
+        ``eye-to-hand``: the points are on the gripper and the camera is fixed. The points are tracked through
+        the mount's poses in the scene frame (:func:`selfcal.session.scene_mount_poses`), where the tracking's
         predictions hold as they do for eye-in-hand, and a point detector's candidates that stay at one pixel
         in most images (the static background) are left out. ``prior`` then holds ``T_base_camera``.
 
@@ -143,7 +142,7 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     mask_image = None if mask is None else load_mask(mask, (width, height))
     setup = Setup.parse(setup, "--setup")
     fixed = setup == Setup.EYE_TO_HAND
-    tracks = _track(detector, gray, ref, points, images, invert_transform(poses) if fixed else poses, names,
+    tracks = _track(detector, gray, ref, points, images, scene_mount_poses(poses, setup), names,
                     length_unit, pixel_noise_px, prior, mask_image, drop_static=fixed)
     seen = np.all(np.isfinite(tracks.observed), axis=2)
     for k in range(tracks.observed.shape[1]):

@@ -57,8 +57,8 @@ def levenberg_marquardt(fun, normal_equations, x0: np.ndarray, *, cost=None, max
     normal_equations : callable
         ``(x, r)`` to a system with ``scale (n,)``, a scaled ``gradient (n,)``, ``solve(damping)`` (the scaled
         step; ``numpy.linalg.LinAlgError`` when the damped system is not positive definite) and
-        ``quadratic(step)`` (``step^T A step``): a :class:`~selfcal.solvers.normal_equations.DenseNormal` or
-        :class:`~selfcal.solvers.normal_equations.BlockNormal`, weighted for a robust loss.
+        ``quadratic(step)`` (``step^T A step``): a :class:`~selfcal.solvers.engine.normal_equations.DenseNormal` or
+        :class:`~selfcal.solvers.engine.normal_equations.BlockNormal`, weighted for a robust loss.
     x0 : numpy.ndarray
     cost : callable, optional
         The cost of residuals ``r``; ``0.5 r @ r`` when omitted.

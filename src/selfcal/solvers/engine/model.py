@@ -1,24 +1,28 @@
 """The reprojection model that refinement and the Cramér-Rao bound share, with its analytic Jacobian.
 
+The camera is fixed in its *mount* frame and the points in the *scene* frame: the flange and the base frame for
+an eye-in-hand camera, the base and the flange frame for an eye-to-hand one (:class:`~selfcal.session.Setup`).
+The model holds the recorded flange poses ``T_base_flange``; the setup says which way they map the scene frame
+to the mount frame, and the robot's pose noise stays on the recorded poses either way.
+
 Unknowns, in this order in the parameter vector ``x``:
 
 * intrinsics ``fu, fv, [skew], u0, v0`` (pixels; skew only when free);
 * distortion coefficients of the chosen model (a subset of OpenCV's ``k1, k2, p1, p2``);
 * the hand-eye rotation as a rotation vector ``omega`` (radians) about the axes of the camera frame:
-  ``R_flange_camera = R_flange_camera0 @ exp(omega)``, ``R_flange_camera0`` a fixed starting rotation;
-* the hand-eye translation ``t_flange_camera`` (the camera's position in the flange frame, session length
-  unit);
-* every scene point in the base frame (3 each);
-* with robot pose noise, a correction of every station's flange pose: a rotation vector ``delta_theta``
-  in the flange frame and a translation ``delta_t`` in the base frame,
+  ``R_mount_camera = R_mount_camera0 @ exp(omega)``, ``R_mount_camera0`` a fixed starting rotation;
+* the hand-eye translation ``t_mount_camera`` (the camera's position in the mount frame, session length unit);
+* every point in the scene frame (3 each);
+* with robot pose noise, a correction of every station's recorded flange pose: a rotation vector
+  ``delta_theta`` in the flange frame and a translation ``delta_t`` in the base frame,
   ``T_base_flange_true = [R_base_flange_measured exp(delta_theta), t_measured + delta_t]``, each with a
   Gaussian prior.
 
-For a point ``P`` seen at station ``j``:
-``p_flange = R_flange_base_j (P - t_base_flange_j)``,
-``p_camera = R_flange_camera^T (p_flange - t_flange_camera)``, ``(x, y) = p_camera[:2] / p_camera[2]``,
-distortion (OpenCV's model), ``u = fu x_d + skew y_d + u0``, ``v = fv y_d + v0``. Residuals are (predicted - observed) / ``pixel_noise``, then the pose priors
-``delta / sigma``.
+For a point ``P`` seen at station ``j``: ``p_mount = T_mount_scene_j P`` (eye-in-hand
+``R_flange_base_j (P - t_base_flange_j)``, eye-to-hand ``R_base_flange_j P + t_base_flange_j``),
+``p_camera = R_mount_camera^T (p_mount - t_mount_camera)``, ``(x, y) = p_camera[:2] / p_camera[2]``,
+distortion (OpenCV's model), ``u = fu x_d + skew y_d + u0``, ``v = fv y_d + v0``. Residuals are (predicted -
+observed) / ``pixel_noise``, then the pose priors ``delta / sigma``.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from scipy.spatial.transform import Rotation
 from selfcal.camera import (COEFFICIENT_NAMES, Distortion, DistortionModel, distort_normalized, distortion_jacobian,
                             normalized_to_pixels)
 from selfcal.geometry import exp_so3, left_jacobian, make_transform, skew_matrix
+from selfcal.noise import NoiseModel
+from selfcal.session import Setup
 
 
 @dataclass(frozen=True)
@@ -47,19 +53,27 @@ class ModelSpec:
         Expected standard deviation of the image points (weights the residuals).
     robot_noise : tuple of float or None
         ``(position sigma in the session length unit, rotation sigma in radians)`` of every recorded
-        flange pose, or None to treat the poses as exact.
-    inverted_poses : bool
-        The poses given are the inverses of the recorded ones (an eye-to-hand session solved as eye-in-hand:
-        ``T_base_flange`` given = ``inv(T_base_flange recorded)``). The pose corrections then stay those of the
-        recorded poses (rotation in the flange frame, translation in the base frame), so that the robot's noise
-        means what it means for an eye-in-hand session.
+        flange pose, or None to treat the poses as exact (:meth:`of` converts a
+        :class:`~selfcal.noise.RobotNoise`).
+    setup : Setup
+        Where the camera is mounted: which frames are the mount and the scene (the module docstring).
     """
 
     skew: bool = False
     distortion: DistortionModel = DistortionModel.NONE
     pixel_noise_px: float = 1.0
     robot_noise: tuple[float, float] | None = None
-    inverted_poses: bool = False
+    setup: Setup = Setup.EYE_IN_HAND
+
+    @classmethod
+    def of(cls, noise: NoiseModel, length_unit: str, *, skew: bool = False,
+           distortion: DistortionModel | str = DistortionModel.NONE, setup: Setup = Setup.EYE_IN_HAND) -> ModelSpec:
+        """The model weighted with ``noise``, its robot noise converted once to ``length_unit`` and radians."""
+        if noise.estimated:
+            raise ValueError("a model is weighted with a stated noise; selfcal.solvers.refined.noise estimates it")
+        robot = None if noise.robot is None else noise.robot.sigmas(length_unit)
+        return cls(skew=skew, distortion=DistortionModel.parse(distortion), pixel_noise_px=noise.pixel_px,
+                   robot_noise=robot, setup=Setup(setup))
 
     @property
     def intrinsic_names(self) -> tuple[str, ...]:
@@ -135,7 +149,7 @@ class Observations:
     uv : numpy.ndarray, shape (M, 2)
         Observed pixels.
     T_base_flange : numpy.ndarray, shape (S, 4, 4)
-        Recorded flange poses.
+        Recorded flange poses (whatever the setup).
     n_points : int
     """
 
@@ -155,10 +169,10 @@ class Observations:
 class ReprojectionModel:
     """Residuals and analytic Jacobian of the reprojection error (see the module docstring)."""
 
-    def __init__(self, spec: ModelSpec, observations: Observations, R_flange_camera0: np.ndarray):
+    def __init__(self, spec: ModelSpec, observations: Observations, R_mount_camera0: np.ndarray):
         self.spec = spec
         self.obs = observations
-        self.R_flange_camera0 = np.asarray(R_flange_camera0, dtype=float)
+        self.R_mount_camera0 = np.asarray(R_mount_camera0, dtype=float)
         n_int, n_dist = len(spec.intrinsic_names), len(spec.distortion_names)
         self.n_stations = observations.T_base_flange.shape[0]
         start = 0
@@ -178,16 +192,16 @@ class ReprojectionModel:
         self.n_residuals = 2 * len(observations.station) + n_pose
 
     # -- packing ---------------------------------------------------------------------------------------
-    def pack(self, K: np.ndarray, distortion: Distortion, T_flange_camera: np.ndarray,
-             points_base: np.ndarray, pose_corrections: np.ndarray | None = None) -> np.ndarray:
+    def pack(self, K: np.ndarray, distortion: Distortion, T_mount_camera: np.ndarray,
+             points_scene: np.ndarray, pose_corrections: np.ndarray | None = None) -> np.ndarray:
         """The parameter vector for a calibration, points ``(N, 3)`` and corrections ``(S, 6)``."""
         x = np.zeros(self.size)
         intrinsics = {"fu": K[0, 0], "fv": K[1, 1], "skew": K[0, 1], "u0": K[0, 2], "v0": K[1, 2]}
         x[self.s_intrinsics] = [intrinsics[n] for n in self.spec.intrinsic_names]
         x[self.s_distortion] = [getattr(distortion, n) for n in self.spec.distortion_names]
-        x[self.s_rotation] = Rotation.from_matrix(self.R_flange_camera0.T @ T_flange_camera[:3, :3]).as_rotvec()
-        x[self.s_translation] = T_flange_camera[:3, 3]
-        x[self.s_points] = np.asarray(points_base, dtype=float).ravel()
+        x[self.s_rotation] = Rotation.from_matrix(self.R_mount_camera0.T @ T_mount_camera[:3, :3]).as_rotvec()
+        x[self.s_translation] = T_mount_camera[:3, 3]
+        x[self.s_points] = np.asarray(points_scene, dtype=float).ravel()
         if self.spec.robot_noise and pose_corrections is not None:
             x[self.s_poses] = np.asarray(pose_corrections).ravel()
         return x
@@ -207,8 +221,9 @@ class ReprojectionModel:
         vector[[COEFFICIENT_NAMES.index(n) for n in self.spec.distortion_names]] = x[self.s_distortion]
         return vector
 
-    def T_flange_camera(self, x: np.ndarray) -> np.ndarray:
-        return make_transform(self.R_flange_camera0 @ exp_so3(x[self.s_rotation]), x[self.s_translation])
+    def T_mount_camera(self, x: np.ndarray) -> np.ndarray:
+        """The camera's pose in the mount frame (``T_flange_camera`` or ``T_base_camera``)."""
+        return make_transform(self.R_mount_camera0 @ exp_so3(x[self.s_rotation]), x[self.s_translation])
 
     def points(self, x: np.ndarray) -> np.ndarray:
         return x[self.s_points].reshape(-1, 3)
@@ -227,25 +242,24 @@ class ReprojectionModel:
         obs = self.obs
         corrections = self.pose_corrections(x)
         P = self.points(x)[obs.point]
-        if self.spec.inverted_poses:
-            # the recorded pose U = inv(given), corrected: U_true = [R_U exp(dtheta), t_U + dt]; p = U_true P
-            R_recorded = np.swapaxes(obs.T_base_flange[:, :3, :3], 1, 2)
-            t_recorded = -np.einsum("sij,sj->si", R_recorded, obs.T_base_flange[:, :3, 3])
-            R_flange_base = R_recorded @ exp_so3(corrections[:, :3])  # d p / d P
-            p_flange = (np.einsum("mij,mj->mi", R_flange_base[obs.station], P)
-                        + (t_recorded + corrections[:, 3:])[obs.station])
+        if self.spec.setup == Setup.EYE_TO_HAND:
+            # the corrected recorded pose maps the scene (the flange) to the mount (the base):
+            # p_mount = R_base_flange exp(dtheta) P + t_base_flange + dt
+            R_mount_scene = obs.T_base_flange[:, :3, :3] @ exp_so3(corrections[:, :3])
+            p_mount = (np.einsum("mij,mj->mi", R_mount_scene[obs.station], P)
+                       + (obs.T_base_flange[:, :3, 3] + corrections[:, 3:])[obs.station])
         else:
-            R_base_flange_measured = obs.T_base_flange[:, :3, :3]
+            # its inverse maps the scene (the base) to the mount (the flange)
             t_base_flange = obs.T_base_flange[:, :3, 3] + corrections[:, 3:]
             E = exp_so3(-corrections[:, :3])  # R_flange_base (corrected) = E R_base_flange_measured^T
-            R_flange_base = E @ np.swapaxes(R_base_flange_measured, 1, 2)
-            p_flange = np.einsum("mij,mj->mi", R_flange_base[obs.station], P - t_base_flange[obs.station])
+            R_mount_scene = E @ np.swapaxes(obs.T_base_flange[:, :3, :3], 1, 2)
+            p_mount = np.einsum("mij,mj->mi", R_mount_scene[obs.station], P - t_base_flange[obs.station])
         omega = x[self.s_rotation]
-        R_camera_flange = exp_so3(-omega) @ self.R_flange_camera0.T
-        p_camera = (p_flange - x[self.s_translation]) @ R_camera_flange.T
+        R_camera_mount = exp_so3(-omega) @ self.R_mount_camera0.T
+        p_camera = (p_mount - x[self.s_translation]) @ R_camera_mount.T
         z = p_camera[:, 2]
         xy = p_camera[:, :2] / z[:, None]
-        return corrections, R_flange_base, p_flange, R_camera_flange, p_camera, z, xy
+        return corrections, R_mount_scene, p_mount, R_camera_mount, p_camera, z, xy
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """Predicted pixels ``(M, 2)`` of every observation."""
@@ -276,7 +290,7 @@ class ReprojectionModel:
         """The analytic Jacobian of :meth:`residuals` by blocks: what each observation's two pixel rows
         depend on (the calibration, its point, its station's pose correction), then the pose priors."""
         obs, spec = self.obs, self.spec
-        corrections, R_flange_base, p_flange, R_camera_flange, p_camera, z, xy = self._forward(x)
+        corrections, R_mount_scene, p_mount, R_camera_mount, p_camera, z, xy = self._forward(x)
         _, distorted, K = self._pixels(x, xy)
         coefficients = self.distortion_vector(x)
         px, py = xy[:, 0], xy[:, 1]
@@ -315,20 +329,20 @@ class ReprojectionModel:
 
         omega = x[self.s_rotation]
         J_calibration[:, :, self.s_rotation] = G @ (skew_matrix(p_camera) @ left_jacobian(-omega))
-        J_calibration[:, :, self.s_translation] = G @ (-R_camera_flange)
-        G_f = G @ R_camera_flange  # d(u, v) / dp_flange
-        R_flange_base_obs = R_flange_base[obs.station]
-        J_point = G_f @ R_flange_base_obs
+        J_calibration[:, :, self.s_translation] = G @ (-R_camera_mount)
+        G_m = G @ R_camera_mount  # d(u, v) / dp_mount
+        R_mount_scene_obs = R_mount_scene[obs.station]
+        J_point = G_m @ R_mount_scene_obs
         J_pose = prior = None
         if spec.robot_noise:
             dtheta = corrections[obs.station, :3]
-            if spec.inverted_poses:  # d(R_U exp(dtheta) P) / d dtheta and d(t_U + dt) / d dt
+            if spec.setup == Setup.EYE_TO_HAND:  # d(R exp(dtheta) P) / d dtheta and d(t + dt) / d dt
                 P = self.points(x)[obs.point]
-                J_pose = np.concatenate([G_f @ (-R_flange_base_obs @ skew_matrix(P) @ left_jacobian(-dtheta)),
-                                         np.broadcast_to(G_f, (M, 2, 3))], axis=2) / spec.pixel_noise_px
+                J_pose = np.concatenate([G_m @ (-R_mount_scene_obs @ skew_matrix(P) @ left_jacobian(-dtheta)),
+                                         np.broadcast_to(G_m, (M, 2, 3))], axis=2) / spec.pixel_noise_px
             else:
-                J_pose = np.concatenate([G_f @ (skew_matrix(p_flange) @ left_jacobian(-dtheta)),
-                                         G_f @ (-R_flange_base_obs)], axis=2) / spec.pixel_noise_px
+                J_pose = np.concatenate([G_m @ (skew_matrix(p_mount) @ left_jacobian(-dtheta)),
+                                         G_m @ (-R_mount_scene_obs)], axis=2) / spec.pixel_noise_px
             sigma_t, sigma_r = spec.robot_noise
             prior = np.array([1 / sigma_r] * 3 + [1 / sigma_t] * 3)
         return JacobianBlocks(J_calibration / spec.pixel_noise_px, J_point / spec.pixel_noise_px, J_pose, prior)

@@ -2,7 +2,7 @@
 eliminated (the Schur complement), so that time and memory grow linearly with the points.
 
 Every system is column-equilibrated first (each unknown scaled so that its diagonal entry of ``J^T J`` is 1),
-as :func:`selfcal.solvers.lm.levenberg_marquardt` expects: the damped system it solves is
+as :func:`selfcal.solvers.engine.lm.levenberg_marquardt` expects: the damped system it solves is
 ``(A + damping diag(diag(A) + 1e-12)) step = -g`` in scaled unknowns.
 """
 

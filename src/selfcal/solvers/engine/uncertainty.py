@@ -1,10 +1,11 @@
 """Covariances of calibration parameters: from a fit's Jacobian, and the Cramér-Rao bound of a geometry.
 
 The covariance type, :class:`~selfcal.result.Uncertainty`, is a result record. Reported parameters are the
-calibration parameters of :class:`~selfcal.solvers.model.ModelSpec` with
+calibration parameters of :class:`~selfcal.solvers.engine.model.ModelSpec` with
 the hand-eye rotation in degrees (``rotation_x_deg`` ... about the axes of the camera frame:
-``R_flange_camera_true = R_flange_camera_est @ exp(omega)``) and the hand-eye translation
-(``translation_x`` ...: the camera's position in the flange frame, in the session's length unit).
+``R_mount_camera_true = R_mount_camera_est @ exp(omega)``) and the hand-eye translation
+(``translation_x`` ...: the camera's position in the mount frame, the flange's or, eye-to-hand, the base's, in
+the session's length unit).
 The scene points (and pose corrections) are nuisance parameters: their uncertainty is propagated, not
 reported.
 """
@@ -15,6 +16,7 @@ import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.result import Uncertainty
+from selfcal.session import Setup
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.engine.normal_equations import BlockNormal, reprojection_normal
 
@@ -54,27 +56,23 @@ def calibration_covariance(normal: BlockNormal, model: ReprojectionModel, varian
     return Uncertainty(reporting_names(model.spec), covariance * np.outer(to_report, to_report), condition)
 
 
-def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np.ndarray,
+def cramer_rao_bound(K: np.ndarray, T_mount_camera: np.ndarray, points_scene: np.ndarray,
                      T_base_flange: np.ndarray, *, pixel_noise_px: float, visible: np.ndarray | None = None,
                      skew: bool = True, distortion_model: DistortionModel | str = DistortionModel.NONE,
                      distortion: Distortion | dict | None = None,
-                     robot_noise: tuple[float, float] | None = None, inverted_poses: bool = False) -> Uncertainty:
+                     robot_noise: tuple[float, float] | None = None, setup: Setup = Setup.EYE_IN_HAND) -> Uncertainty:
     """The Cramér-Rao lower bound on the calibration parameters for one session geometry.
-
-    For an eye-to-hand geometry pass its mirrored form (:meth:`selfcal.session.Session.mirrored`):
-    ``T_base_camera`` as ``T_flange_camera``, the points in the flange frame, the inverted poses and
-    ``inverted_poses=True``.
 
     Parameters
     ----------
     K : numpy.ndarray, shape (3, 3)
         True intrinsics.
-    T_flange_camera : numpy.ndarray, shape (4, 4)
-        True hand-eye transform.
-    points_base : numpy.ndarray, shape (N, 3)
-        True scene points in the base frame.
+    T_mount_camera : numpy.ndarray, shape (4, 4)
+        True hand-eye transform: ``T_flange_camera`` (eye-in-hand) or ``T_base_camera`` (eye-to-hand).
+    points_scene : numpy.ndarray, shape (N, 3)
+        True points in the frame they are fixed in (the base frame eye-in-hand, the flange frame eye-to-hand).
     T_base_flange : numpy.ndarray, shape (S, 4, 4)
-        Flange poses of the stations.
+        The recorded flange poses of the stations.
     pixel_noise_px : float
         Standard deviation of independent Gaussian noise on each image coordinate.
     visible : numpy.ndarray of bool, shape (S, N), optional
@@ -86,8 +84,8 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
         :class:`~selfcal.camera.Distortion` or named coefficients).
     robot_noise : tuple of float, optional
         ``(position sigma, rotation sigma in radians)`` of each recorded flange pose.
-    inverted_poses : bool
-        ``T_base_flange`` holds the inverses of the recorded poses (see :class:`~selfcal.solvers.model.ModelSpec`).
+    setup : Setup
+        Where the camera is mounted.
 
     Returns
     -------
@@ -95,14 +93,14 @@ def cramer_rao_bound(K: np.ndarray, T_flange_camera: np.ndarray, points_base: np
         The inverse Fisher information, restricted to the calibration parameters (the points, and the
         poses with robot noise, are nuisance parameters).
     """
-    S, N = len(T_base_flange), len(points_base)
+    S, N = len(T_base_flange), len(points_scene)
     visible = np.ones((S, N), dtype=bool) if visible is None else np.asarray(visible, dtype=bool)
     station, point = np.nonzero(visible)
     observations = Observations(station, point, np.zeros((len(station), 2)), np.asarray(T_base_flange), N)
     spec = ModelSpec(skew=skew, distortion=distortion_model, pixel_noise_px=pixel_noise_px,
-                     robot_noise=robot_noise, inverted_poses=inverted_poses)
-    model = ReprojectionModel(spec, observations, T_flange_camera[:3, :3])
+                     robot_noise=robot_noise, setup=setup)
+    model = ReprojectionModel(spec, observations, T_mount_camera[:3, :3])
     if not isinstance(distortion, Distortion):
         distortion = Distortion.from_dict(distortion, DistortionModel.K1K2P1P2)
-    x = model.pack(K, distortion, T_flange_camera, points_base)
+    x = model.pack(K, distortion, T_mount_camera, points_scene)
     return calibration_covariance(reprojection_normal(model, x), model)

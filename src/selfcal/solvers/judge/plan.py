@@ -167,7 +167,7 @@ def predicted_accuracy(session: Session, calibration: Calibration, pixel_noise_p
     model = "k1k2p1p2" if np.any(distortion.vector) else "none"
     bound = cramer_rao_bound(calibration.K, calibration.T_mount_camera, points[used], session.T_base_flange,
                              pixel_noise_px=pixel_noise_px, visible=visible, skew=False,
-                             distortion_model=model, distortion=distortion)
+                             distortion_model=model, distortion=distortion, setup=session.setup)
     return None if not np.isfinite(bound.condition) else bound
 
 

@@ -49,12 +49,12 @@ def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Resi
         The triangulated points, NaN where a point could not be placed.
     """
     K, distortion = calibration.K, calibration.distortion
-    T_base_camera = session.T_base_flange @ calibration.T_mount_camera
-    points = triangulate_points(K, distortion.vector, T_base_camera, session.points_px)
+    T_scene_camera = session.T_scene_mount @ calibration.T_mount_camera
+    points = triangulate_points(K, distortion.vector, T_scene_camera, session.points_px)
     used = np.all(np.isfinite(points), axis=1)
     if not used.any():
         return None, points
-    predicted = project(K, distortion, invert_transform(T_base_camera), points[used], behind="project")
+    predicted = project(K, distortion, invert_transform(T_scene_camera), points[used], behind="project")
     observed = session.points_px[:, used]
     station, point = np.nonzero(np.all(np.isfinite(observed), axis=-1))
     residual = predicted[station, point] - observed[station, point]

@@ -7,7 +7,7 @@ Levenberg-Marquardt on the block normal equations of :mod:`selfcal.solvers.engin
 eliminated, so time and memory grow linearly with them; robust losses by iteratively reweighted least
 squares) and the analytic Jacobian of :mod:`selfcal.solvers.engine.model`. The covariance is the inverse
 Gauss-Newton normal matrix at the optimum, from the same reduced system, scaled by the residual variance;
-with robot noise only the image share is scaled (:func:`selfcal.solvers.variance_components.pixel_share`):
+with robot noise only the image share is scaled (:func:`selfcal.solvers.engine.variance_components.pixel_share`):
 the robot's stated noise is not something the image residuals measure.
 """
 
@@ -54,7 +54,7 @@ def _initial_calibration(session: Session, plan: MotionPlan, prior: Prior | None
             pass  # coplanar translations, parallel axes: the global search still may start it
     check_flange_moves(plan, "no start for the refinement")
     start = global_start(session)
-    return start.K, Distortion(), start.T_flange_camera, points_outside_image(session), start.as_dict()
+    return start.K, Distortion(), start.T_mount_camera, points_outside_image(session), start.as_dict()
 
 
 def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, spec: ModelSpec,
@@ -67,13 +67,13 @@ def refine(session: Session, K0: np.ndarray, T_flange_camera0: np.ndarray, *, sp
     -------
     model : ReprojectionModel
         Its points are the session's points where ``used_points`` is set, in order.
-    fit : selfcal.solvers.lm.LMResult
+    fit : selfcal.solvers.engine.lm.LMResult
     used_points : numpy.ndarray of bool, shape (N,)
         Points that could be triangulated (seen at two or more stations).
     """
     loss = Loss.parse(loss)
-    T_base_camera = session.T_base_flange @ T_flange_camera0
-    points0 = triangulate_points(K0, distortion0.vector, T_base_camera, session.points_px)
+    T_scene_camera = session.T_scene_mount @ T_flange_camera0
+    points0 = triangulate_points(K0, distortion0.vector, T_scene_camera, session.points_px)
     used = np.all(np.isfinite(points0), axis=1)
     if not used.any():
         raise DegenerateError("no point is seen at two stations: nothing to refine on")
@@ -99,7 +99,7 @@ class Refinement:
     Attributes
     ----------
     model : ReprojectionModel
-    fit : selfcal.solvers.lm.LMResult
+    fit : selfcal.solvers.engine.lm.LMResult
     used : numpy.ndarray of bool, shape (N,)
         The session's points the model carries.
     warnings : list of CalibrationWarning
@@ -117,15 +117,10 @@ class Refinement:
 
 
 def _spec(session: Session, options: RefineOptions) -> ModelSpec:
-    if options.distortion == AUTO_DISTORTION or options.robot_noise == AUTO_ROBOT_NOISE:
-        raise ValueError("fit_refined fits one distortion model at stated noise; selfcal.solvers.refined.lens "
-                         "chooses the model, selfcal.solvers.refined.noise the noise")
-    noise = None
-    if options.robot_noise is not None:
-        sigma_mm, sigma_deg = options.robot_noise
-        noise = (mm_to_length(sigma_mm, session.length_unit), np.radians(sigma_deg))
-    return ModelSpec(skew=options.skew, distortion=options.distortion, pixel_noise_px=options.pixel_noise_px,
-                     robot_noise=noise, inverted_poses=session.poses_inverted)
+    if options.distortion == AUTO_DISTORTION:
+        raise ValueError("fit_refined fits one distortion model; selfcal.solvers.refined.lens chooses the model")
+    return ModelSpec.of(options.noise, session.length_unit, skew=options.skew, distortion=options.distortion,
+                        setup=session.setup)
 
 
 def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, start: Refinement | None = None,
@@ -137,9 +132,9 @@ def fit_refined(session: Session, plan: MotionPlan, options: RefineOptions, star
     scale = options.loss_scale_px / spec.pixel_noise_px
     if start is not None:
         old, x = start.model, start.fit.x
-        model = ReprojectionModel(spec, old.obs, old.R_flange_camera0)
+        model = ReprojectionModel(spec, old.obs, old.R_mount_camera0)
         _check_redundancy(model)
-        x0 = model.pack(old.K(x), old.distortion(x), old.T_flange_camera(x), old.points(x), old.pose_corrections(x))
+        x0 = model.pack(old.K(x), old.distortion(x), old.T_mount_camera(x), old.points(x), old.pose_corrections(x))
         return Refinement(model, fit_reprojection(model, x0, options.loss, scale, ftol), start.used, start.warnings,
                           start.start)
     K0, distortion0, T_flange_camera0, warnings, how = _initial_calibration(session, plan, options.prior)
@@ -209,14 +204,15 @@ def to_calibration(session: Session, plan: MotionPlan, options: RefineOptions, r
                        pixel_noise_px=options.pixel_noise_px, loss=str(options.loss),
                        loss_scale_px=options.loss_scale_px, skew="free" if options.skew else "zero",
                        distortion=str(options.distortion),
-                       robot_noise=None if options.robot_noise is None else tuple(options.robot_noise),
+                       robot_noise=None if options.robot_noise is None else (options.robot_noise.position_mm,
+                                                                             options.robot_noise.rotation_deg),
                        variance_components=components, start=refinement.start,
                        structure=residual_structure(residual_px, model.obs.uv, model.K(x)[:2, 2], model.obs.station),
                        robust_noise_px=float(np.median(np.linalg.norm(residual_px, axis=1)) / MEDIAN_2D_GAUSSIAN),
                        suspects=suspects(model, x, fit.normal, session, point_index)
                        if options.loss == Loss.LINEAR else ())
     return Calibration(
-        method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_mount_camera=model.T_flange_camera(x),
+        method=Method.REFINED, intrinsics=Intrinsics.from_K(model.K(x)), T_mount_camera=model.T_mount_camera(x),
         length_unit=session.length_unit, reference=session.reference, motion_groups=plan.groups(),
         warnings=tuple(warnings), distortion=model.distortion(x),
         uncertainty=calibration_covariance(normal, model, 1.0 if noise else variance_factor),

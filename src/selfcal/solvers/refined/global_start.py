@@ -11,9 +11,9 @@ the same calibration (rotation within 0.5 deg, fu within 1 %) count as agreeing,
 distinct one against the winner's is the gap: below :data:`AMBIGUOUS_GAP` the global optimum is not
 certain, and the verdict says so.
 
-A fixed camera (the mirrored session of an eye-to-hand one) is nowhere near the base origin where those
-candidates put it; :mod:`selfcal.solvers.refined.fixed_camera_start` adds a candidate per field of view resected from
-the marks.
+A fixed camera (eye-to-hand: its mount is the base, the points ride on the flange) is nowhere near its mount's
+origin, the base origin, where those candidates put it; :mod:`selfcal.solvers.refined.fixed_camera_start` adds a candidate per
+field of view resected from the marks.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
-from selfcal.geometry import invert_transform, make_transform, rotation_difference_deg
-from selfcal.session import Session
+from selfcal.geometry import make_transform, rotation_difference_deg
+from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.options import Loss
@@ -59,7 +59,7 @@ class GlobalStart:
     Attributes
     ----------
     K : numpy.ndarray, shape (3, 3)
-    T_flange_camera : numpy.ndarray, shape (4, 4)
+    T_mount_camera : numpy.ndarray, shape (4, 4)
         The winner's pre-fit.
     candidates : int
         Starts screened.
@@ -71,7 +71,7 @@ class GlobalStart:
     """
 
     K: np.ndarray
-    T_flange_camera: np.ndarray
+    T_mount_camera: np.ndarray
     candidates: int
     agreeing: int
     finalists: int
@@ -112,14 +112,15 @@ def _plausible(K: np.ndarray, width: float, height: float) -> bool:
             and 0 <= K[0, 2] <= width and 0 <= K[1, 2] <= height)
 
 
-def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_flange_camera: np.ndarray,
+def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_mount_camera: np.ndarray,
             iterations: int, size: tuple[float, float], robust: bool = False):
     """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start or
     ends at an implausible camera."""
-    points = triangulate_points(K, np.zeros(4), model.obs.T_base_flange @ T_flange_camera, points_px)
+    T_scene_mount = scene_mount_poses(model.obs.T_base_flange, model.spec.setup)
+    points = triangulate_points(K, np.zeros(4), T_scene_mount @ T_mount_camera, points_px)
     if not np.all(np.isfinite(points)):
         return None
-    x0 = model.pack(K, Distortion(), T_flange_camera, points)
+    x0 = model.pack(K, Distortion(), T_mount_camera, points)
     loss = Loss.HUBER if robust else Loss.LINEAR  # the robust cost is scipy's, comparable across starts
     try:
         with np.errstate(all="ignore"):
@@ -154,11 +155,11 @@ def global_start(session: Session) -> GlobalStart:
         cameras.append(K)
         for R in axis_aligned_rotations():
             starts.append((K, make_transform(R, np.zeros(3))))
-    if session.poses_inverted:  # a fixed camera: resected from the marks (its mount is T_base_camera)
-        starts += fixed_camera_candidates(invert_transform(session.T_base_flange), points_px, cameras)
+    if session.setup == Setup.EYE_TO_HAND:  # a fixed camera: resected from the marks (its mount is T_base_camera)
+        starts += fixed_camera_candidates(session.T_base_flange, points_px, cameras)
     screened = []
     for K, T in starts:
-        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0), observations, T[:3, :3])
+        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, setup=session.setup), observations, T[:3, :3])
         result = _prefit(model, points_px, K, T, SCREEN_ITERATIONS, (width, height))
         if result is not None:
             screened.append((result[0], model, result[1]))
@@ -169,13 +170,13 @@ def global_start(session: Session) -> GlobalStart:
     finals = []
     robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
     for _, screen, x in screened[:FINALISTS]:
-        K, T = screen.K(x), screen.T_flange_camera(x)
+        K, T = screen.K(x), screen.T_mount_camera(x)
         model = ReprojectionModel(ModelSpec(distortion=DistortionModel.K1, pixel_noise_px=1.0, robot_noise=robot_noise,
-                                            inverted_poses=session.poses_inverted),
+                                            setup=session.setup),
                                   observations, T[:3, :3])
         result = _prefit(model, points_px, K, T, 100, (width, height), robust=True)
         if result is not None:
-            finals.append((result[0], model.K(result[1]), model.T_flange_camera(result[1])))
+            finals.append((result[0], model.K(result[1]), model.T_mount_camera(result[1])))
     if not finals:
         raise DegenerateError("no start of the global search converged to a plausible camera: start the refinement "
                               "from a prior (--prior-intrinsics and --prior-mount)")

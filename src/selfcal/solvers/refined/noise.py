@@ -12,7 +12,7 @@ The lens model is chosen once, at the start values (:mod:`selfcal.solvers.refine
 
 A group whose redundancy is below :data:`MIN_REDUNDANCY` cannot be separated from the others (too few
 stations or points): its standard deviation stays at the start value and the result says so in a warning.
-No standard deviation goes below :data:`~selfcal.solvers.variance_components.FLOOR` times its start value
+No standard deviation goes below :data:`~selfcal.solvers.engine.variance_components.FLOOR` times its start value
 (exact, simulated data would drive it to 0). The standard error of an estimated standard deviation is
 ``sigma / sqrt(2 r)``.
 """

@@ -103,7 +103,7 @@ def _no_worse(refit: Calibration, before: Calibration) -> bool:
 
 
 def solve_refined_screened(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
-    """Method ``refined``: :func:`~selfcal.solvers.noise_estimation.solve_refined_auto`, then, with the linear
+    """Method ``refined``: :func:`~selfcal.solvers.refined.noise.solve_refined_auto`, then, with the linear
     loss, the wrong observations left out (the module docstring)."""
     options = RefineOptions.of(options)
     calibration = solve_refined_auto(session, plan, options)
