@@ -58,9 +58,9 @@ def main():
             times.append(time.perf_counter() - start)
         seconds = float(np.median(times))
         base = base or seconds
-        estimates = calibration.fit.noise_estimates
+        estimates = calibration.fit.noise
         noise = "-" if estimates is None else ", ".join(
-            f"{estimates[k]:.3g}" for k in ("pixel_px", "position_mm", "rotation_deg"))
+            f"{getattr(estimates, k):.3g}" for k in ("pixel_px", "position_mm", "rotation_deg"))
         print(f"| {name} | {seconds:.3f} | {seconds / base:.1f} | {calibration.distortion.model} | {noise} |")
 
 

@@ -42,8 +42,8 @@ def main():
             session = world.to_session(rng=rng, image_noise_px=level[0], motion_noise_mm=level[1],
                                        rotation_noise_deg=level[2])
             estimates = calibrate(session, "refined", distortion="none", pixel_noise_px=0.5,
-                                  prior=Prior(world.K, world.T_flange_camera)).fit.noise_estimates
-            errors.append([estimates[k] / truth - 1 for k, truth in zip(KEYS, level)])
+                                  prior=Prior(world.K, world.T_flange_camera)).fit.noise
+            errors.append([getattr(estimates, k) / truth - 1 for k, truth in zip(KEYS, level)])
         errors = np.abs(np.array(errors))
         within = ", ".join(f"{100 * s:.0f} %" for s in np.mean(errors < 0.25, axis=0))
         median = ", ".join(f"{100 * m:.0f} %" for m in np.median(errors, axis=0))

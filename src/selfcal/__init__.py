@@ -38,17 +38,19 @@ from selfcal.errors import DegenerateError, InputError, SelfcalError
 from selfcal.geometry import pose_to_transform, transform_to_pose
 from selfcal.io.result_file import load_result, result_to_dict, save_result
 from selfcal.io.session_file import load_session, write_session
+from selfcal.fit_report import FitReport
 from selfcal.motions import MotionKind, MotionPlan, Tolerances
-from selfcal.result import Calibration, CalibrationWarning, Verdict, WarningKind
-from selfcal.session import Session, Station
+from selfcal.noise import Loss, NoiseModel, RobotNoise
+from selfcal.result import Calibration, CalibrationWarning, Method, Residuals, Uncertainty, Verdict, WarningKind
+from selfcal.session import Session, Setup, Station
 from selfcal.solvers import calibrate
-from selfcal.solvers.options import Loss, Method, Options, Prior, RefineOptions
+from selfcal.solvers.options import Options, Prior, RefineOptions
 
 
 __all__ = [
-    "__version__", "Calibration", "CalibrationWarning", "DegenerateError", "Distortion", "DistortionModel", "InputError",
-    "Intrinsics", "Loss", "Method", "MotionKind", "MotionPlan", "Options", "Prior", "RefineOptions",
-    "SelfcalError", "Session", "Station", "Tolerances", "Verdict", "WarningKind", "calibrate", "load_result",
-    "load_session",
-    "pose_to_transform", "result_to_dict", "save_result", "transform_to_pose", "write_session",
+    "__version__", "Calibration", "CalibrationWarning", "DegenerateError", "Distortion", "DistortionModel", "FitReport",
+    "InputError", "Intrinsics", "Loss", "Method", "MotionKind", "MotionPlan", "NoiseModel", "Options", "Prior",
+    "RefineOptions", "Residuals", "RobotNoise", "SelfcalError", "Session", "Setup", "Station", "Tolerances",
+    "Uncertainty", "Verdict", "WarningKind", "calibrate", "load_result", "load_session", "pose_to_transform",
+    "result_to_dict", "save_result", "transform_to_pose", "write_session",
 ]

@@ -50,22 +50,14 @@ class DistortionModel(StrEnum):
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The free coefficients, in OpenCV's order."""
-        return DISTORTION_MODELS[self.value]
+        """The free coefficients, in OpenCV's order: the model's name read two letters at a time."""
+        return () if self == DistortionModel.NONE else tuple(self.value[i:i + 2] for i in range(0, len(self.value), 2))
 
     @classmethod
     def parse(cls, value: str) -> DistortionModel:
         """The model named ``value``; an :class:`InputError` naming the choices otherwise."""
         return parse_choice(cls, value, "distortion model")
 
-
-#: Lens distortion models and their coefficients, in OpenCV's order (``distCoeffs = [k1, k2, p1, p2]``).
-DISTORTION_MODELS: dict[str, tuple[str, ...]] = {
-    "none": (),
-    "k1": ("k1",),
-    "k1k2": ("k1", "k2"),
-    "k1k2p1p2": ("k1", "k2", "p1", "p2"),
-}
 
 #: OpenCV's first four distortion coefficients, in its order.
 COEFFICIENT_NAMES = ("k1", "k2", "p1", "p2")

@@ -1,7 +1,8 @@
 """The result of a calibration, as every method returns it: complete and immutable.
 
-:class:`Calibration` holds typed sub-records: :class:`Residuals`, :class:`Uncertainty`, :class:`FitReport`,
-:class:`Downweighted` observations and :class:`CalibrationWarning` with a :class:`WarningKind`.
+:class:`Calibration` holds typed sub-records: :class:`Residuals`, :class:`Uncertainty`, the
+:class:`~selfcal.fit_report.FitReport` of method ``refined``, :class:`Downweighted` observations and
+:class:`CalibrationWarning` with a :class:`WarningKind`.
 """
 
 from __future__ import annotations
@@ -13,8 +14,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from selfcal.camera import Distortion, Intrinsics
+from selfcal.errors import parse_choice
+from selfcal.fit_report import FitReport, Outlier, ResidualStructure
 from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.plain import array, finite, matrix_to_list, number
+from selfcal.records import from_plain, to_plain
 from selfcal.session import Setup
 
 if TYPE_CHECKING:
@@ -24,6 +28,18 @@ if TYPE_CHECKING:
 class SetupError(AttributeError):
     """A transform or point set asked of a calibration of the other set-up (``T_flange_camera`` of an
     eye-to-hand calibration)."""
+
+
+class Method(StrEnum):
+    """The calibration methods."""
+
+    SUN2017 = "sun2017"  # the paper's linear method, exactly
+    LINEAR = "linear"  # the paper's equations without its equal-depth assumption
+    REFINED = "refined"  # maximum likelihood on the reprojection error
+
+    @classmethod
+    def parse(cls, value) -> Method:
+        return parse_choice(cls, value, "method")
 
 
 class Verdict(StrEnum):
@@ -104,204 +120,6 @@ class Uncertainty:
 
 
 @dataclass(frozen=True)
-class ResidualStructure:
-    """Structure in a refined fit's image residuals (:mod:`selfcal.solvers.judge.residual_structure`).
-
-    Attributes
-    ----------
-    radial_px : float
-        The fitted radial trend at the largest observed distance from the principal point.
-    radial_f : float
-        Its F statistic (2 and ``M - 2`` degrees of freedom; about 1 without a trend).
-    station_offset_px : float
-        RMS of the stations' mean residual vectors (one coordinate).
-    station_f : float
-        Its F statistic (about 1 without per-station offsets; NaN with fewer than two stations of two
-        observations).
-    """
-
-    radial_px: float
-    radial_f: float
-    station_offset_px: float
-    station_f: float
-
-    def as_dict(self) -> dict:
-        return {"radial_px": self.radial_px, "radial_f": self.radial_f,
-                "station_offset_px": self.station_offset_px, "station_f": self.station_f}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ResidualStructure:
-        return cls(**{name: number(data[name]) for name in ("radial_px", "radial_f", "station_offset_px", "station_f")})
-
-
-@dataclass(frozen=True)
-class FitReport:
-    """Facts about a refinement (method ``refined``).
-
-    Attributes
-    ----------
-    converged : bool
-    iterations : int
-        Function evaluations.
-    dof : int
-        Degrees of freedom of the residuals.
-    noise_estimate_px : float
-        The image noise the residuals imply.
-    pixel_noise_px : float
-        The expected image noise the fit was weighted with.
-    loss : str
-    loss_scale_px : float
-    skew : str
-        ``"zero"`` or ``"free"``.
-    distortion : str
-        The distortion model.
-    robot_noise : tuple of float or None
-        ``(mm, deg)`` of the flange poses, when modelled.
-    distortion_choice : str
-        ``"given"``, or ``"auto"`` when the model was chosen from the data.
-    distortion_scores : dict of str to float or None
-        With ``auto``: each model's information criterion (lower is better).
-    distortion_undetermined : tuple of str
-        With ``auto``: the models left out because the data do not determine their coefficients.
-    variance_components : dict of str to (float, float) or None
-        With robot noise modelled: each observation group's (``pixel``, ``rotation``, ``position``) weighted
-        squared residuals and redundancy; their ratio is the group's variance factor.
-    noise_estimates : dict or None
-        With ``robot_noise="auto"``: ``pixel_px``, ``position_mm``, ``rotation_deg`` estimated from the data,
-        their standard errors (``*_std``; None where not estimated), and ``not_separable``, the groups kept at
-        their start value.
-    start : dict or None
-        How the refinement was started: ``kind`` ``linear``, ``prior`` or ``global``; for ``global`` (no pure
-        translations, no prior) the search's ``candidates``, ``finalists``, ``agreeing`` (finalists that
-        reached the winner's calibration), ``gap`` (the best distinct optimum's RMS over the winner's) and
-        ``ambiguous``.
-    structure : ResidualStructure or None
-        Structure in the image residuals that the model lacks (a radial trend, per-station offsets), for
-        the verdict (:mod:`selfcal.solvers.judge.residual_structure`).
-    robust_noise_px : float
-        The image noise the bulk of the residuals shows (their median length over that of a 2-D Gaussian's).
-    suspects : tuple of Outlier
-        With the linear loss: the observations of this fit that fail the outlier test, worst first.
-    outliers : tuple of Outlier
-        The observations left out before this fit (:mod:`selfcal.solvers.refined.screening`).
-    """
-
-    converged: bool
-    iterations: int
-    dof: int
-    noise_estimate_px: float
-    pixel_noise_px: float
-    loss: str
-    loss_scale_px: float
-    skew: str
-    distortion: str
-    robot_noise: tuple[float, float] | None
-    distortion_choice: str = "given"
-    distortion_scores: dict[str, float] | None = None
-    distortion_undetermined: tuple[str, ...] = ()
-    variance_components: dict[str, tuple[float, float]] | None = None
-    noise_estimates: dict[str, float] | None = None
-    structure: ResidualStructure | None = None
-    start: dict | None = None
-    robust_noise_px: float = float("nan")
-    suspects: tuple = ()
-    outliers: tuple = ()
-
-    def automatic_settings(self) -> tuple[str, ...]:
-        """One line for each setting chosen from the data, saying what was chosen and why."""
-        lines = []
-        if self.distortion_choice == "auto":
-            scores = ", ".join(f"{model} {score:.6g}" for model, score in self.distortion_scores.items())
-            undetermined = (f"; not determined by the data: {', '.join(self.distortion_undetermined)}"
-                            if self.distortion_undetermined else "")
-            lines.append(f"distortion model {self.distortion}, chosen automatically: the lowest information "
-                         f"criterion of the models the data determine ({scores}{undetermined})")
-        if self.noise_estimates:
-            estimates, parts = self.noise_estimates, []
-            for label, key, group in (("image px", "pixel_px", "pixel"), ("flange position mm", "position_mm", "position"),
-                                      ("flange rotation deg", "rotation_deg", "rotation")):
-                std = estimates[f"{key}_std"]
-                how = (f" +- {std:.2g}" if std else " (not separable: the start value)"
-                       if group in estimates["not_separable"] else " (at its floor: the data show less)")
-                parts.append(f"{label} {estimates[key]:.3g}{how}")
-            lines.append("noise estimated from the data (variance components): " + "; ".join(parts))
-        if self.start and self.start["kind"] == "global":
-            start, gap = self.start, self.start["gap"]
-            lines.append(f"started by a global search (no pure translations, no prior): {start['candidates']} starts "
-                         f"(24 axis-aligned mounts x fields of view), {start['agreeing']} of the {start['finalists']} "
-                         "best reach this calibration; "
-                         + ("no other optimum found" if gap is None else f"the next optimum's RMS is {gap:.3g} times this one's"))
-        return tuple(lines)
-
-    def as_dict(self) -> dict:
-        """The fields by name, as the result file writes them."""
-        return {"converged": self.converged, "iterations": self.iterations, "dof": self.dof,
-                "noise_estimate_px": self.noise_estimate_px, "pixel_noise_px": self.pixel_noise_px,
-                "loss": str(self.loss), "loss_scale_px": self.loss_scale_px, "skew": self.skew,
-                "distortion": str(self.distortion),
-                "robot_noise": None if self.robot_noise is None else list(self.robot_noise),
-                "distortion_choice": self.distortion_choice, "distortion_scores": self.distortion_scores,
-                "distortion_undetermined": list(self.distortion_undetermined),
-                "variance_components": None if self.variance_components is None else {
-                    group: {"weighted_squares": squares, "redundancy": redundancy}
-                    for group, (squares, redundancy) in self.variance_components.items()},
-                "noise_estimates": self.noise_estimates,
-                "structure": None if self.structure is None else self.structure.as_dict(),
-                "start": self.start, "automatic_settings": list(self.automatic_settings()),
-                "robust_noise_px": self.robust_noise_px, "outliers": [o.as_dict() for o in self.outliers],
-                "suspects": [o.as_dict() for o in self.suspects]}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> FitReport:
-        """The inverse of :meth:`as_dict` (``automatic_settings`` is derived, not read)."""
-        components = data.get("variance_components")
-        return cls(
-            converged=bool(data["converged"]), iterations=int(data["iterations"]), dof=int(data["dof"]),
-            noise_estimate_px=number(data["noise_estimate_px"]), pixel_noise_px=number(data["pixel_noise_px"]),
-            loss=data["loss"], loss_scale_px=number(data["loss_scale_px"]), skew=data["skew"],
-            distortion=data["distortion"],
-            robot_noise=None if data.get("robot_noise") is None else tuple(map(number, data["robot_noise"])),
-            distortion_choice=data.get("distortion_choice", "given"), distortion_scores=data.get("distortion_scores"),
-            distortion_undetermined=tuple(data.get("distortion_undetermined", ())),
-            variance_components=None if components is None else {
-                group: (number(c["weighted_squares"]), number(c["redundancy"])) for group, c in components.items()},
-            noise_estimates=data.get("noise_estimates"),
-            structure=None if data.get("structure") is None else ResidualStructure.from_dict(data["structure"]),
-            start=data.get("start"), robust_noise_px=number(data.get("robust_noise_px")),
-            suspects=tuple(Outlier.from_dict(o) for o in data.get("suspects", ())),
-            outliers=tuple(Outlier.from_dict(o) for o in data.get("outliers", ())))
-
-
-@dataclass(frozen=True)
-class Outlier:
-    """An observation that fails the outlier test of :mod:`selfcal.solvers.refined.outlier_test`.
-
-    Attributes
-    ----------
-    station, point : str
-    error_px : float
-        Its estimated error when it was tested (its residual scaled back by its redundancy).
-    statistic, critical : float
-        Its test statistic and the critical value it exceeds.
-    """
-
-    station: str
-    point: str
-    error_px: float
-    statistic: float
-    critical: float
-
-    def as_dict(self) -> dict:
-        return {"station": self.station, "point": self.point, "error_px": self.error_px,
-                "statistic": self.statistic, "critical": self.critical}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Outlier:
-        return cls(data["station"], data["point"], number(data["error_px"]), number(data["statistic"]),
-                   number(data["critical"]))
-
-
-@dataclass(frozen=True)
 class Downweighted:
     """An observation a robust loss down-weighted."""
 
@@ -309,14 +127,6 @@ class Downweighted:
     point: str
     residual_px: float
     weight: float
-
-    def as_dict(self) -> dict:
-        return {"station": self.station, "point": self.point, "residual_px": self.residual_px,
-                "weight": self.weight}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Downweighted:
-        return cls(data["station"], data["point"], number(data["residual_px"]), number(data["weight"]))
 
 
 @dataclass(frozen=True)
@@ -356,15 +166,6 @@ class Residuals:
                    per_station=rms_by(station, session.names), per_point=rms_by(point, session.point_names),
                    count=int(len(squared)))
 
-    def as_dict(self) -> dict:
-        return {"rms_px": self.rms_px, "max_px": self.max_px, "count": self.count,
-                "per_station": self.per_station, "per_point": self.per_point}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Residuals:
-        return cls(rms_px=number(data["rms_px"]), max_px=number(data["max_px"]),
-                   per_station={k: number(v) for k, v in data["per_station"].items()},
-                   per_point={k: number(v) for k, v in data["per_point"].items()}, count=int(data["count"]))
 
 
 @dataclass(frozen=True)
@@ -376,7 +177,7 @@ class Calibration:
 
     Attributes
     ----------
-    method : str
+    method : Method
         The method that produced it.
     intrinsics : Intrinsics
     T_mount_camera : numpy.ndarray, shape (4, 4)
@@ -416,7 +217,7 @@ class Calibration:
         ``eye-in-hand`` or ``eye-to-hand`` (the camera fixed in the cell, the points on the gripper).
     """
 
-    method: str
+    method: Method
     intrinsics: Intrinsics
     T_mount_camera: np.ndarray
     length_unit: str
@@ -444,12 +245,12 @@ class Calibration:
     @property
     def mount_frame(self) -> str:
         """The frame the camera is fixed in: ``flange`` (eye-in-hand) or ``base`` (eye-to-hand)."""
-        return "base" if self.setup == Setup.EYE_TO_HAND else "flange"
+        return self.setup.mount_frame
 
     @property
     def points_frame(self) -> str:
         """The frame the points are fixed in: ``base`` (eye-in-hand) or ``flange`` (eye-to-hand)."""
-        return "flange" if self.setup == Setup.EYE_TO_HAND else "base"
+        return self.setup.scene_frame
 
     def _for(self, setup: Setup, name: str, value):
         if self.setup != setup:
@@ -511,7 +312,7 @@ class Calibration:
         pose = transform_to_pose(self.T_mount_camera, "xyz_quat_xyzw", degrees=True)
         mount = self.mount_frame
         return finite({
-            "method": self.method,
+            "method": str(self.method),
             "setup": str(self.setup),
             "units": {"length": self.length_unit, "angle": "deg"},
             "image_size": None if self.image_size is None else [int(v) for v in self.image_size],
@@ -527,10 +328,10 @@ class Calibration:
                            "opencv": self.to_opencv().dist_coeffs.tolist()},
             "std_errors": None if uncertainty is None else uncertainty.std,
             "covariance": None if uncertainty is None else uncertainty.as_dict(),
-            "residuals": None if self.residuals is None else self.residuals.as_dict(),
+            "residuals": to_plain(self.residuals),
             "verdict": None if self.verdict is None else str(self.verdict),
             "verdict_reasons": list(self.verdict_reasons),
-            "downweighted": [d.as_dict() for d in self.downweighted],
+            "downweighted": to_plain(self.downweighted),
             "point_names": list(self.point_names),
             f"points_{self.points_frame}": points,
             "fit": {} if self.fit is None else self.fit.as_dict(),
@@ -558,7 +359,7 @@ class Calibration:
             covariance = {**covariance, "condition": None}
         distortion = data.get("distortion") or {}
         return cls(
-            method=data["method"], intrinsics=Intrinsics(**{k: number(v) for k, v in data["intrinsics"].items()}),
+            method=Method(data["method"]), intrinsics=Intrinsics(**{k: number(v) for k, v in data["intrinsics"].items()}),
             T_mount_camera=array(data[f"T_{mount}_camera"]), length_unit=data["units"]["length"], reference=reference,
             motion_groups={group: tuple(names) for group, names in stations.items()},
             warnings=tuple(CalibrationWarning(WarningKind(kind) if kind else WarningKind.UNKNOWN, message)
@@ -566,8 +367,8 @@ class Calibration:
             distortion=Distortion.from_dict({k: number(distortion.get(k)) for k in ("k1", "k2", "p1", "p2")},
                                             distortion.get("model", "none")),
             uncertainty=None if covariance is None else Uncertainty.from_dict(covariance),
-            residuals=None if data.get("residuals") is None else Residuals.from_dict(data["residuals"]),
-            downweighted=tuple(Downweighted.from_dict(d) for d in data.get("downweighted", ())),
+            residuals=None if data.get("residuals") is None else from_plain(Residuals, data["residuals"], "residuals"),
+            downweighted=tuple(from_plain(Downweighted, d, "downweighted") for d in data.get("downweighted", ())),
             points_scene=points_scene, fit=FitReport.from_dict(data["fit"]) if data.get("fit") else None,
             verdict=None if data.get("verdict") is None else Verdict(data["verdict"]),
             verdict_reasons=tuple(data.get("verdict_reasons", ())),

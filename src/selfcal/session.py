@@ -172,7 +172,9 @@ class Session:
         InputError
             On what a session file would be refused for: shapes that do not match, a pose that is not a rigid
             transform (a non-orthonormal rotation, a last row other than ``[0, 0, 0, 1]``, NaN), an infinite
-            image point, an unknown length unit, a bad image size, duplicate or unknown names.
+            image point, an unknown length unit, a bad image size, duplicate or unknown names. This is the one
+            validation of a session: :func:`selfcal.io.session_file.load_session` checks the file's own fields
+            and hands the arrays here.
         """
         label = source or "<session>"
 
@@ -190,8 +192,7 @@ class Session:
         images = list(images) if images is not None else [None] * len(names)
         if len(names) != len(T_base_flange) or len(images) != len(names):
             raise fail(f"{len(names)} station names and {len(images)} images for {len(T_base_flange)} poses")
-        if len(set(names)) != len(names) or not all(n.strip() and n.isprintable() for n in names):
-            raise fail("station names must be unique, non-empty and printable")
+        _check_names(names, fail)
         _check_rigid(T_base_flange, names, fail)
         bad = np.isinf(points_px) | (np.abs(np.nan_to_num(points_px)) >= 1e300)
         if bad.any():
@@ -200,13 +201,14 @@ class Session:
                        "pixel position; use NaN for a point that is not seen")
         if length_unit not in LENGTH_UNITS_IN_MM:
             raise fail(f"length_unit is {length_unit!r}; use one of {', '.join(LENGTH_UNITS_IN_MM)}")
-        size = tuple(image_size)
+        size = tuple(image_size) if isinstance(image_size, (list, tuple)) else ()
         if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0
                                      for v in size):
-            raise fail(f"image_size must be (width, height) in whole pixels, got {image_size!r}")
-        reference = names[0] if reference is None else str(reference)
-        if reference not in names:
-            raise fail(f"reference {reference!r} is not a station")
+            raise fail(f"image_size must be [width, height] in whole pixels, got {image_size!r}")
+        reference = names[0] if reference is None else reference
+        if not isinstance(reference, str) or reference not in names:
+            raise fail(f"reference {reference!r} is not a station; the stations are {', '.join(names[:8])}"
+                       + (" ..." if len(names) > 8 else ""))
         point_names = tuple(str(p) for p in point_names)
         if point_names and (len(point_names) != points_px.shape[1] or len(set(point_names)) != len(point_names)):
             raise fail(f"point_names must be {points_px.shape[1]} unique labels, one per point")
@@ -231,6 +233,19 @@ def scene_mount_poses(T_base_flange: np.ndarray, setup: Setup) -> np.ndarray:
     own inverse; the result is a new array.
     """
     return invert_transform(T_base_flange) if Setup(setup) == Setup.EYE_TO_HAND else np.array(T_base_flange, dtype=float)
+
+
+def _check_names(names: list[str], fail) -> None:
+    """Refuse station names that are empty, unprintable or used twice, naming the first."""
+    seen: set[str] = set()
+    for index, name in enumerate(names):
+        if not name.strip():
+            raise fail(f"station #{index + 1}: every station needs a non-empty name")
+        if not name.isprintable():
+            raise fail(f"station #{index + 1}: the name {name!r} holds a control character; use printable characters")
+        if name in seen:
+            raise fail(f"station {name!r}: the name is used by two stations; station names must be unique")
+        seen.add(name)
 
 
 def _check_rigid(T: np.ndarray, names: list[str], fail) -> None:

@@ -141,7 +141,7 @@ BAD_EDITS = {
     "zero quaternion": (lambda d: d["stations"][2].update(flange_pose=[1, 2, 3, 0, 0, 0, 0]), "station 't2', field 'flange_pose'.*zero"),
     "NaN": (lambda d: d["stations"][1]["points"][0].__setitem__(0, float("nan")), "station 't1', field 'points'"),
     "inf": (lambda d: d["stations"][1]["flange_pose"].__setitem__(0, float("inf")), "station 't1', field 'flange_pose'"),
-    "duplicate names": (lambda d: d["stations"][3].update(name="t1"), "station 't1', field 'name'"),
+    "duplicate names": (lambda d: d["stations"][3].update(name="t1"), "station 't1': the name is used by two stations"),
     "point count": (lambda d: d["stations"][4]["points"].pop(), "station 'r4', field 'points'"),
     "missing point": (lambda d: d["stations"][4]["points"].__setitem__(1, None), "station 'r4', field 'points': point 1"),
     "missing reference point": (lambda d: d["stations"][0]["points"].__setitem__(0, None), "station 'ref', field 'points': point 0"),

@@ -30,7 +30,7 @@ CASES = {
     "a list as the length unit": (session_text(units="{length: [mm], angle: deg}"), "field 'units'"),
     "a list as the pose convention": (session_text(convention="[xyz_rotvec]"), "pose convention must be a string"),
     "a mapping as a name": (session_text(name="{a: 1}"), "field 'name'"),
-    "a list as the reference": (session_text(extra="reference: [s0]\n"), "field 'reference'"),
+    "a list as the reference": (session_text(extra="reference: [s0]\n"), "reference ['s0'] is not a station"),
     "a quoted number in a pose": (session_text(pose="[600, '0', 800, 0, 0.7071068, 0.7071068, 0]"),
                                   "'0' is not a number"),
     "a boolean in a pose": (session_text(pose="[600, true, 800, 0, 0.7071068, 0.7071068, 0]"), "True is not"),

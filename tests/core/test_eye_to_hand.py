@@ -214,7 +214,7 @@ def test_global_start_of_eye_to_hand_reaches_the_optimum_a_start_at_the_truth_re
                                       turn_deg=(20, 40), max_tries=1000)
     session = world.to_session(rng=rng, image_noise_px=0.3)
     found = calibrate(session, pixel_noise_px=0.3)
-    assert found.fit.start["kind"] == "global" and not found.fit.start["ambiguous"]
+    assert found.fit.start.kind == "global" and not found.fit.start.ambiguous
     truth_started = calibrate(session, pixel_noise_px=0.3, prior=Prior(world.K, world.T_base_camera))
     np.testing.assert_allclose(found.T_base_camera, truth_started.T_base_camera, atol=1e-6)
     np.testing.assert_allclose(found.K, truth_started.K, atol=1e-6)
@@ -276,7 +276,7 @@ def test_an_eye_to_hand_plan_keeps_the_marks_in_view_within_the_flanges_bounds_a
     from selfcal.geometry import rotation_angle_deg
     from selfcal.lab.montecarlo import world_bound
     from selfcal.planning.plan_file import load_plan
-    from selfcal.sim.scenes import plan_world
+    from selfcal.sim.scenes import world_of_session
 
     world, plan = gripper_world(), tmp_path / "plan.yaml"
     options = [*_guess_options(world), "--image-size", "1000,1000", "--max-translation", "300", "--max-rotation", "30"]
@@ -286,7 +286,8 @@ def test_an_eye_to_hand_plan_keeps_the_marks_in_view_within_the_flanges_bounds_a
     assert code == 0, err
     planned = load_plan(plan)
     assert planned.session.setup == Setup.EYE_TO_HAND and "T_base_camera" in planned.plan["guesses"]
-    truth = plan_world(planned)  # the guesses are the truth
+    guesses = planned.guesses()
+    truth = world_of_session(planned.session, guesses.K, guesses.T_mount_camera, guesses.points_scene)  # the truth
     T = truth.T_base_flange
     assert np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1).max() <= 300 * (1 + 1e-9)
     assert np.max(rotation_angle_deg(np.swapaxes(T[:, :3, :3], 1, 2) @ T[0, :3, :3])) <= 30 * (1 + 1e-9)

@@ -34,6 +34,15 @@ def test_the_examples_of_the_exports_run():
     assert tried >= 2 and failures == 0
 
 
+def test_the_examples_of_the_noise_and_the_records_run():
+    import selfcal.noise
+    import selfcal.records
+
+    for module in (selfcal.noise, selfcal.records):
+        failures, tried = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
+        assert tried >= 3 and failures == 0, module.__name__
+
+
 def test_the_version_has_one_source():
     from importlib.metadata import version
 

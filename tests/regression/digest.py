@@ -73,9 +73,9 @@ def calibration_digest(result: dict) -> dict:
     }
     if fit is not None:
         digest["fit"] = {"converged": fit.converged, "dof": fit.dof, "noise_estimate_px": fit.noise_estimate_px,
-                         "distortion": str(fit.distortion), "start": fit.start["kind"] if fit.start else None,
-                         "noise_estimates": None if not fit.noise_estimates else
-                         {k: fit.noise_estimates[k] for k in ("pixel_px", "position_mm", "rotation_deg")},
+                         "distortion": str(fit.distortion), "start": str(fit.start.kind),
+                         "noise_estimates": None if fit.noise is None else
+                         {k: getattr(fit.noise, k) for k in ("pixel_px", "position_mm", "rotation_deg")},
                          "outliers": [[o.station, o.point] for o in fit.outliers]}
     return digest
 

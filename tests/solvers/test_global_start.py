@@ -30,9 +30,9 @@ def test_the_24_axis_aligned_mounts():
 def test_general_motions_only_noise_free_are_found_exactly(seed, n_points, n_general):
     world = general_world(seed, n_points, n_general)
     calibration = calibrate(world.to_session(), "refined")
-    assert calibration.motion_groups["translations"] == () and calibration.fit.start["kind"] == "global"
+    assert calibration.motion_groups["translations"] == () and calibration.fit.start.kind == "global"
     assert_exact(calibration, world, tol=1e-7)
-    assert not calibration.fit.start["ambiguous"]
+    assert not calibration.fit.start.ambiguous
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -41,16 +41,15 @@ def test_exact_data_without_distortion_keep_none_and_report_every_score():
     calibration = calibrate(world.to_session(), "refined")
     assert_exact(calibration, world)
     fit = calibration.fit
-    assert fit.distortion == "none" and fit.distortion_choice == "auto"
-    assert set(fit.distortion_scores) == {"none", "k1", "k1k2", "k1k2p1p2"}
-    assert min(fit.distortion_scores, key=fit.distortion_scores.get) == "none"
+    assert fit.distortion == "none" and fit.lens.chosen == "none"
+    assert set(fit.lens.scores) == {"none", "k1", "k1k2", "k1k2p1p2"}
+    assert min(fit.lens.scores, key=fit.lens.scores.get) == "none"
 
 
 def test_a_given_model_is_used_as_given():
     world = random_world(np.random.default_rng(5), n_points=8, n_general=3, skew=False)
     calibration = calibrate(world.to_session(), "refined", distortion="k1")
-    assert calibration.fit.distortion == "k1" and calibration.fit.distortion_choice == "given"
-    assert calibration.fit.distortion_scores is None
+    assert calibration.fit.distortion == "k1" and calibration.fit.lens is None
 
 
 @pytest.mark.slow

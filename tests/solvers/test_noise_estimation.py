@@ -26,8 +26,8 @@ def estimate(seed: int, pixel: float, mm: float, deg: float, n_general: int = 16
 def relative_errors(trials: int, pixel: float, mm: float, deg: float) -> np.ndarray:
     out = []
     for t in range(trials):
-        e = estimate(300 + 10 * t, pixel, mm, deg)[2].fit.noise_estimates
-        out.append([e["pixel_px"] / pixel - 1, e["position_mm"] / mm - 1, e["rotation_deg"] / deg - 1])
+        e = estimate(300 + 10 * t, pixel, mm, deg)[2].fit.noise
+        out.append([e.pixel_px / pixel - 1, e.position_mm / mm - 1, e.rotation_deg / deg - 1])
     return np.abs(np.array(out))
 
 
@@ -46,8 +46,8 @@ def test_nine_in_ten_estimates_are_within_a_quarter_of_the_truth():
 
 def test_the_estimates_come_with_standard_errors_and_in_the_text_report(tmp_path):
     world, session, calibration = estimate(11, 0.3, 0.5, 0.05)
-    e = calibration.fit.noise_estimates
-    assert all(e[f"{k}_std"] > 0 for k in ("pixel_px", "position_mm", "rotation_deg"))
+    e = calibration.fit.noise
+    assert all(getattr(e, f"{k}_std") > 0 for k in ("pixel_px", "position_mm", "rotation_deg"))
     from selfcal.io.session_file import write_session
 
     write_session(session, tmp_path / "s.json")
@@ -65,10 +65,10 @@ def test_too_few_stations_keep_the_start_value_and_say_so():
                                rotation_noise_deg=0.05)
     calibration = calibrate(session, "refined", robot_noise="auto", distortion="none",
                             prior=Prior(world.K, world.T_flange_camera))
-    estimates = calibration.fit.noise_estimates
-    assert (estimates["position_mm"], estimates["rotation_deg"]) == (0.5, 0.05)  # the start values
-    assert estimates["position_mm_std"] is None and estimates["rotation_deg_std"] is None
-    assert estimates["pixel_px_std"] > 0
+    estimates = calibration.fit.noise
+    assert (estimates.position_mm, estimates.rotation_deg) == (0.5, 0.05)  # the start values
+    assert estimates.position_mm_std is None and estimates.rotation_deg_std is None
+    assert estimates.pixel_px_std > 0 and estimates.not_separable == ("position", "rotation")
     assert any(w.kind == WarningKind.NOISE_NOT_ESTIMATED and "position, rotation" in w.message
                for w in calibration.warnings)
 

@@ -102,9 +102,8 @@ def test_a_session_that_cannot_lose_its_suspect_keeps_it_and_says_so():
     from selfcal.sim.paper import K_PAPER, POINTS_CAMERA_MM, REFERENCE_T_BASE_FLANGE, paper_world
     from selfcal.sim.world import World, noisy_observations
     from selfcal.solvers.engine.model import ModelSpec
-    from selfcal.solvers.refined.noise import solve_refined_auto
     from selfcal.solvers.options import RefineOptions
-    from selfcal.solvers.refined.screening import solve_refined_screened
+    from selfcal.solvers.refined.pipeline import solve_refined
 
     guesses = Guesses(K=K_PAPER, image_size=(1000, 1000), T_mount_camera=paper_world().T_flange_camera,
                       points_camera=np.array(POINTS_CAMERA_MM), T_base_flange_reference=REFERENCE_T_BASE_FLANGE)
@@ -116,8 +115,8 @@ def test_a_session_that_cannot_lose_its_suspect_keeps_it_and_says_so():
     points, recorded = noisy_observations(world, 200, np.random.default_rng(21), image_noise_px=1.0)
     session = world.session_of(points[116], recorded[116])
     options = RefineOptions(distortion="none", robot_noise=None)
-    plain = solve_refined_auto(session, MotionPlan.of(session), options)
+    plain = solve_refined(session, MotionPlan.of(session), options, screened=False)
     assert plain.fit.suspects  # the false alarm
-    screened = solve_refined_screened(session, MotionPlan.of(session), options)
+    screened = solve_refined(session, MotionPlan.of(session), options)
     assert screened.fit.outliers == () and screened.K[0, 0] == plain.K[0, 0]
     assert any("leaving them out leaves too little" in w.message for w in screened.warnings)

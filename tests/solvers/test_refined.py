@@ -112,7 +112,7 @@ def test_prior_start_without_translations():
     calibration = solve("refined", session, prior=Prior(K=K, T_mount_camera=T))
     assert_exact(calibration, world)
     assert calibration.motion_groups["general"] == tuple(world.names[1:])
-    assert calibration.fit.start == {"kind": "prior"}
+    assert calibration.fit.start.kind == "prior"
 
 
 def test_standard_errors_are_consistent_with_the_covariance():

@@ -108,7 +108,7 @@ def test_general_motions_only_extract_and_solve_without_a_prior(wall):
     spread = spread_against_the_truth(session)
     assert np.sqrt(np.nanmean(spread**2)) < 0.2 and np.nanquantile(spread, 0.99) < 0.6
     calibration = calibrate(session, "refined", skew=True, pixel_noise_px=0.1)
-    assert calibration.fit.start["kind"] == "global"
+    assert calibration.fit.start.kind == "global"
     assert abs(calibration.intrinsics.fu / WORLD.K[0, 0] - 1) < 0.01
 
 

@@ -137,7 +137,7 @@ def test_kuka3_without_its_board_natural_features(kuka3, tmp_path):
     code, stdout, stderr = run_cli("solve", out, "--json")
     assert code == 0, stderr
     result = json.loads(stdout)
-    assert result["fit"]["distortion"] == "k1k2" and result["fit"]["distortion_choice"] == "auto"
+    assert result["fit"]["distortion"] == "k1k2" and result["fit"]["lens"]["chosen"] == "k1k2"
     T = np.array(result["T_flange_camera"])
     park = reference.T_flange_camera["park"]
     assert rotation_difference_deg(T[:3, :3], park[:3, :3]) < 0.3
@@ -161,7 +161,7 @@ def test_kuka3_all_images_with_no_flags_at_least_as_close_as_the_best_flags(kuka
     assert rotation < 0.2 and translation < 8.0
     assert rotation <= best_rotation + 0.05 and translation <= best_translation + 1.0
     assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
-    assert calibration.fit.noise_estimates["rotation_deg"] < 0.1
+    assert calibration.fit.noise.rotation_deg < 0.1
     assert str(calibration.distortion.model) in ("k1", "k1k2")
     # two corners carry k1 alone (-0.082), which takes over some of the board pipeline's k2
     assert abs(calibration.distortion.k1 - reference.distortion[0]) < 0.04
@@ -177,7 +177,7 @@ def test_kuka3_without_pure_translations_no_prior_no_flags(kuka3, tmp_path):
     session = extract_stations(folder, "{:02d}.png", poses, numbers, KUKA_CHARUCO, "auto:20", tmp_path)
     calibration = calibrate(session)
     assert calibration.motion_groups["translations"] == ("18",)
-    assert calibration.fit.start["kind"] == "global" and not calibration.fit.start["ambiguous"]
+    assert calibration.fit.start.kind == "global" and not calibration.fit.start.ambiguous
     rotation, translation = hand_eye_error(calibration, park)
     assert rotation < 0.2 and translation < 5.0
     assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
@@ -191,7 +191,7 @@ def test_kuka3_room_without_pure_translations_no_prior_no_flags(kuka3, tmp_path)
     numbers = (11, 12, 13, 14, *range(15, 24), 26, 27, 28, 29)
     session = extract_stations(folder, "{:02d}.png", poses, numbers, "features", None, tmp_path)
     calibration = calibrate(session)
-    assert calibration.fit.start["kind"] == "global" and not calibration.fit.start["ambiguous"]
+    assert calibration.fit.start.kind == "global" and not calibration.fit.start.ambiguous
     rotation, translation = hand_eye_error(calibration, reference.T_flange_camera["park"])
     assert rotation < 0.3 and translation < 5.0
     assert abs(calibration.intrinsics.fu / reference.K[0, 0] - 1) < 0.005
@@ -267,7 +267,7 @@ def test_visp_general_motions_from_a_rough_prior(tmp_path):
     assert calibration.motion_groups["general"] == tuple(s.name for s in session.stations[1:])
     # No prior, no flags: the global search finds the same calibration (the prior only numbered the corners).
     found = calibrate(session)
-    assert found.fit.start["kind"] == "global"
+    assert found.fit.start.kind == "global"
     assert abs(found.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01
     assert rotation_difference_deg(found.T_flange_camera[:3, :3], published[:3, :3]) < 0.5
     assert abs(calibration.intrinsics.fu / VISP_K[0, 0] - 1) < 0.01

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from selfcal.camera import DISTORTION_MODELS, Distortion
+from selfcal.camera import Distortion, DistortionModel
 from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_pose_option, parse_prior_intrinsics,
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
@@ -146,7 +146,7 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
                    "rotation in degrees, whatever --units says (as solve reads it).")
 @click.option("--skew", type=click.Choice(["zero", "free"]), default=None,
               help="Whether the skew is estimated [default: free for sun2017, zero otherwise].")
-@click.option("--distortion", type=click.Choice(list(DISTORTION_MODELS)), default="none", show_default=True,
+@click.option("--distortion", type=click.Choice([m.value for m in DistortionModel]), default="none", show_default=True,
               help="Lens distortion coefficients estimated (zero in the guesses).")
 @click.option("--target-std", metavar="SPEC", default=None,
               help="Find the fewest stations that reach these standard errors, e.g. rot=0.05deg,t=1mm,fu=0.2%% "

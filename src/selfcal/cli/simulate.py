@@ -14,7 +14,7 @@ from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.plan_file import load_plan
 from selfcal.session import Setup
 from selfcal.sim.fixed_camera import gripper_world
-from selfcal.sim.scenes import FEATURES, SCENES, plan_world, scene_world
+from selfcal.sim.scenes import FEATURES, SCENES, scene_world, world_of_session
 from selfcal.sim.truth_file import write_simulation
 
 
@@ -75,7 +75,10 @@ def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, s
         if given:
             raise InputError(f"{', '.join(given)}: a plan brings its own scene; drop {' and '.join(given)} or --plan")
         planned = load_plan(plan_path)
-        world, plan = plan_world(planned), planned.plan
+        guesses = planned.guesses()  # taken as the truth
+        world = world_of_session(planned.session, guesses.K, guesses.T_mount_camera, guesses.points_scene,
+                                 distortion=guesses.distortion.as_dict(), kinds=(planned.plan or {}).get("kinds"))
+        plan = planned.plan
         units = units if ctx.get_parameter_source("units") not in (None, click.core.ParameterSource.DEFAULT) \
             else planned.session.length_unit
     elif setup == Setup.EYE_TO_HAND:

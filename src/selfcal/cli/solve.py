@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from selfcal.camera import DISTORTION_MODELS
+from selfcal.camera import DistortionModel
 from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT, INTERNAL_ERROR_EXIT
 from selfcal.cli.options import (POSITIVE, parse_prior, pixel_noise_option, prior_options, robot_noise,
                                  tolerance_options)
@@ -31,7 +31,7 @@ from selfcal.solvers.options import Loss, Method, Options, RefineOptions
               help="Print one selfcal-result/1 JSON object per session, one per line.")
 @click.option("--skew", type=click.Choice(["zero", "free"]), default="zero", show_default=True,
               help="refined: fix the skew at 0 or estimate it.")
-@click.option("--distortion", type=click.Choice(["auto", *DISTORTION_MODELS]), default="auto", show_default=True,
+@click.option("--distortion", type=click.Choice(["auto", *(m.value for m in DistortionModel)]), default="auto", show_default=True,
               help="refined: lens distortion coefficients to estimate (OpenCV's model); auto: the model the "
                    "data determine, by an information criterion.")
 @click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,

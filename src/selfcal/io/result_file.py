@@ -21,7 +21,8 @@ A result::
      "residuals": {"rms_px": ..., "max_px": ..., "count": ..., "per_station": {...}, "per_point": {...}},
      "verdict": "good" | "poor" | "failed", "verdict_reasons": [...],
      "downweighted": [{"station": ..., "point": ..., "residual_px": ..., "weight": ...}],
-     "point_names": [...], "points_base": {"<point>": [x, y, z]}, "fit": {...},
+     "point_names": [...], "points_base": {"<point>": [x, y, z]},
+     "fit": {...},                 # method refined: selfcal.fit_report.FitReport, one block per stage
      "warnings": ["message", ...], "warning_kinds": ["outlier", ...]}
 
 Lengths are in the session's length unit, which ``units`` repeats; angles anywhere in the file are degrees.
@@ -41,6 +42,7 @@ from pathlib import Path
 from selfcal._version import __version__
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file
+from selfcal.records import RecordError
 from selfcal.result import Calibration
 
 RESULT_FORMAT = "selfcal-result/1"
@@ -79,6 +81,9 @@ def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
                          "'selfcal solve SESSION --json > result.json'")
     try:
         calibration = Calibration.from_dict(data)
+    except RecordError as error:
+        raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {error.args[0]!r} must be {error.args[1]}; "
+                         "write it anew with 'selfcal solve SESSION --json'") from None
     except (KeyError, TypeError, ValueError, IndexError) as error:
         field = error.args[0] if isinstance(error, KeyError) else error
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {field!r} is missing or malformed; "

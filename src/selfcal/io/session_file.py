@@ -29,7 +29,7 @@ import numpy as np
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
-from selfcal.session import Session, Setup, Station
+from selfcal.session import Session, Setup
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
 FORMAT = "selfcal-session/1"
@@ -59,7 +59,8 @@ def load_session(path: str | Path) -> Session:
 
 
 def session_from_dict(data: object, *, source: str = "<session>") -> Session:
-    """Validate parsed session content (see :func:`load_session`)."""
+    """Validate parsed session content (see :func:`load_session`): the file's own fields here, the session's
+    rules (names, reference, point labels, image size, rigid poses) in :meth:`Session.from_arrays`."""
 
     def fail(message: str) -> InputError:
         return InputError(f"{source}: {message}")
@@ -95,71 +96,47 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
 
     setup = Setup.parse(data.get("setup", Setup.EYE_IN_HAND), f"{source}: field 'setup'")
 
-    image_size = data.get("image_size")
-    if (not isinstance(image_size, list) or len(image_size) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in image_size)):
-        raise fail(f"field 'image_size' must be [width, height] in whole pixels, got {image_size!r}")
-
     stations_data = data.get("stations")
     if not isinstance(stations_data, list) or not stations_data:
         raise fail("field 'stations' must be a non-empty list of stations")
 
-    stations: list[Station] = []
-    names_seen: set[str] = set()
-    first_count: tuple[str, int] | None = None
+    names, poses, points, images = [], [], [], []
     for index, entry in enumerate(stations_data):
         where = f"station #{index + 1}"
         if not isinstance(entry, dict):
             raise fail(f"{where}: a station is a mapping with name, flange_pose and points")
         name = entry.get("name")
-        if not isinstance(name, str) or not name.strip():
+        if not isinstance(name, str):
             raise fail(f"{where}, field 'name': every station needs a non-empty name (a string)")
-        if not name.isprintable():
-            raise fail(f"{where}, field 'name': {name!r} holds a control character; use printable characters")
-        where = f"station {name!r}"
+        where = f"station {name!r}" if name.strip() and name.isprintable() else where
         unknown = sorted(set(entry) - _STATION_KEYS)
         if unknown:
             raise fail(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}; "
                        f"the fields are {', '.join(sorted(_STATION_KEYS))}")
-        if name in names_seen:
-            raise fail(f"{where}, field 'name': the name is used by two stations; names must be unique")
         if "flange_pose" not in entry:
             raise fail(f"{where}, field 'flange_pose' is missing")
         try:
-            T = pose_to_transform(entry["flange_pose"], convention, degrees=angle_unit == "deg")
+            poses.append(pose_to_transform(entry["flange_pose"], convention, degrees=angle_unit == "deg"))
         except InputError as error:
             raise fail(f"{where}, field 'flange_pose': {error}") from None
-        points = _parse_points(entry.get("points"), lambda m: fail(f"{where}, field 'points': {m}"))
-        if first_count is None:
-            first_count = (name, len(points))
-        elif len(points) != first_count[1]:
-            raise fail(f"{where}, field 'points': {len(points)} points, but station {first_count[0]!r} "
-                       f"has {first_count[1]}; every station lists the same points in the same order, "
+        points.append(_parse_points(entry.get("points"), lambda m: fail(f"{where}, field 'points': {m}")))
+        if len(points[-1]) != len(points[0]):
+            raise fail(f"{where}, field 'points': {len(points[-1])} points, but station {names[0]!r} "
+                       f"has {len(points[0])}; every station lists the same points in the same order, "
                        "null where a point is not seen")
         image = entry.get("image")
         if image is not None and not isinstance(image, str):
             raise fail(f"{where}, field 'image' must be a file name, got {image!r}")
-        stations.append(Station(name=name, T_base_flange=T, points_px=points, image=image))
-        names_seen.add(name)
-
-    names = [station.name for station in stations]
-    reference = data.get("reference", names[0])
-    if not isinstance(reference, str) or reference not in names:
-        raise fail(f"field 'reference' is {reference!r}, which is not a station; the stations are "
-                   f"{', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
+        names.append(name)
+        images.append(image)
 
     point_names = data.get("point_names")
-    n_points = first_count[1]
     if point_names is not None:
-        if (not isinstance(point_names, list) or len(point_names) != n_points
-                or not all(isinstance(p, (str, int)) for p in point_names)):
-            raise fail(f"field 'point_names' must list {n_points} labels, one per point")
-        point_names = [str(p) for p in point_names]
-        if len(set(point_names)) != len(point_names):
-            raise fail("field 'point_names': labels must be unique")
-    return Session(stations=tuple(stations), reference=reference, length_unit=length_unit,
-                   image_size=(image_size[0], image_size[1]), point_names=tuple(point_names or ()),
-                   source=source, setup=setup)
+        if not isinstance(point_names, list) or not all(isinstance(p, (str, int)) for p in point_names):
+            raise fail(f"field 'point_names' must list {len(points[0])} labels, one per point")
+    return Session.from_arrays(np.array(poses), np.array(points), length_unit=length_unit,
+                               image_size=data.get("image_size"), names=names, reference=data.get("reference"),
+                               point_names=tuple(point_names or ()), images=images, source=source, setup=setup)
 
 
 def _parse_points(value: object, fail) -> np.ndarray:

@@ -8,8 +8,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.geometry import make_transform
 from selfcal.sim.paper import K_PAPER, REFERENCE_T_BASE_FLANGE, paper_world
 from selfcal.errors import InputError
-from selfcal.planning.plan_file import PlanFile
-from selfcal.session import Setup
+from selfcal.session import Session, Setup
 from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.world import World, general_motion, points_in_view
 from selfcal.units import length_to_mm
@@ -67,20 +66,20 @@ def scene_world(name: str, *, depth_offset_mm: float = 0.0) -> World:
     raise InputError(f"unknown scene {name!r}; the scenes are {', '.join(SCENES)}")
 
 
-def plan_world(planned: PlanFile) -> World | FixedCameraWorld:
-    """The world a plan file was made for: its guesses taken as the truth, its flange poses as the stations
-    (a fixed camera's for an eye-to-hand plan)."""
-    guesses = planned.guesses()
-    session = planned.session
+def world_of_session(session: Session, K: np.ndarray, T_mount_camera: np.ndarray, points_scene: np.ndarray, *,
+                     distortion: dict | None = None, kinds: dict | None = None) -> World | FixedCameraWorld:
+    """A world of a session's recorded stations (a fixed camera's for an eye-to-hand session) with the given truth:
+    ``T_mount_camera`` and ``points_scene`` (``(N, 3)``) in millimetres, each station's motion kind by name
+    (default ``general``). ``selfcal simulate --plan`` makes the world a plan file was made for from its
+    guesses."""
     poses = session.T_base_flange.copy()
     poses[:, :3, 3] = length_to_mm(poses[:, :3, 3], session.length_unit)
-    kinds = (planned.plan or {}).get("kinds") or {}
+    kinds = tuple(str((kinds or {}).get(name, "general")) for name in session.names)
+    distortion = dict(distortion or {})
     if session.setup == Setup.EYE_TO_HAND:
-        return FixedCameraWorld(K=guesses.K, T_base_camera=guesses.T_mount_camera, points_flange=guesses.points_scene,
-                                T_base_flange=poses, names=tuple(session.names),
-                                kinds=tuple(str(kinds.get(name, "general")) for name in session.names),
-                                image_size=session.image_size, distortion=guesses.distortion.as_dict())
-    return World(K=guesses.K, T_flange_camera=guesses.T_mount_camera, points_base=guesses.points_scene,
-                 T_base_flange=poses, names=tuple(session.names),
-                 kinds=tuple(str(kinds.get(name, "general")) for name in session.names), image_size=session.image_size,
-                 distortion=guesses.distortion.as_dict(), notes={"scene": "plan", "plan": session.label()})
+        return FixedCameraWorld(K=K, T_base_camera=T_mount_camera, points_flange=points_scene, T_base_flange=poses,
+                                names=tuple(session.names), kinds=kinds, image_size=session.image_size,
+                                distortion=distortion)
+    return World(K=K, T_flange_camera=T_mount_camera, points_base=points_scene, T_base_flange=poses,
+                 names=tuple(session.names), kinds=kinds, image_size=session.image_size, distortion=distortion,
+                 notes={"scene": "plan", "plan": session.label()})

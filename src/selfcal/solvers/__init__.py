@@ -19,12 +19,12 @@ from selfcal.session import Session, Setup
 from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
 from selfcal.solvers.judge.plan import plan_warnings
-from selfcal.solvers.refined.screening import solve_refined_screened
+from selfcal.solvers.refined.pipeline import solve_refined
 from selfcal.solvers.linear.sun2017 import solve_sun2017
 from selfcal.solvers.judge.verdict import evaluate_residuals, judge
 
 #: Every method by name, each ``(session, plan, options) -> Calibration``.
-METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined_screened}
+METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined}
 DEFAULT_METHOD = Method.REFINED
 
 

@@ -8,27 +8,15 @@ method shares (the expected image noise, the station classification tolerances, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from selfcal._compat import StrEnum
 
 import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
-from selfcal.errors import InputError, parse_choice
+from selfcal.errors import InputError
 from selfcal.motions import Tolerances
 from selfcal.noise import AUTO, PIXEL_NOISE_PX, Loss, NoiseModel, RobotNoise
+from selfcal.result import Method
 from selfcal.solvers.judge.verdict import Thresholds
-
-class Method(StrEnum):
-    """The calibration methods."""
-
-    SUN2017 = "sun2017"  # the paper's linear method, exactly
-    LINEAR = "linear"  # the paper's equations without its equal-depth assumption
-    REFINED = "refined"  # maximum likelihood on the reprojection error
-
-    @classmethod
-    def parse(cls, value) -> Method:
-        return parse_choice(cls, value, "method")
-
 
 @dataclass(frozen=True)
 class Prior:

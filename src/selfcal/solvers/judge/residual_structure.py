@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfcal.result import ResidualStructure
+from selfcal.fit_report import ResidualStructure
 
 
 def residual_structure(residual_px: np.ndarray, observed_px: np.ndarray, principal_point: np.ndarray,

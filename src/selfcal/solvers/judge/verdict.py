@@ -140,8 +140,8 @@ def _structure_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
     """What the residuals say the model lacks: a radial trend (the lens), per-station offsets or pose
     corrections out of proportion to the stated robot noise (the robot)."""
     reasons = []
-    if fit.start and fit.start.get("ambiguous"):
-        reasons.append(f"the global search found another calibration whose RMS is only {fit.start['gap']:.3g} times "
+    if fit.start.ambiguous:
+        reasons.append(f"the global search found another calibration whose RMS is only {fit.start.gap:.3g} times "
                        "this one's: the optimum may not be the global one; give a prior (--prior-intrinsics, "
                        "--prior-mount) or add pure translations")
     structure, material = fit.structure, max(fit.noise_estimate_px / 2, IMMATERIAL_PX)
@@ -154,9 +154,11 @@ def _structure_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
             reasons.append(f"the residuals share an offset at each station ({structure.station_offset_px:.2g} px RMS, "
                            f"F = {structure.station_f:.3g}): the recorded flange poses are noisier than modelled; use "
                            "--robot-noise auto")
-    if fit.robot_noise is not None and fit.noise_estimates is None and fit.variance_components:
-        for group, stated, unit in (("position", fit.robot_noise[0], "mm"), ("rotation", fit.robot_noise[1], "deg")):
-            squares, redundancy = fit.variance_components[group]
+    if fit.robot_noise is not None and fit.noise is None and fit.variance_components:
+        for group, stated, unit in (("position", fit.robot_noise.position_mm, "mm"),
+                                    ("rotation", fit.robot_noise.rotation_deg, "deg")):
+            squares, redundancy = (fit.variance_components[group].weighted_squares,
+                                   fit.variance_components[group].redundancy)
             if redundancy < MIN_REDUNDANCY:
                 continue
             factor = squares / redundancy

@@ -25,11 +25,12 @@ import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
+from selfcal.fit_report import StartKind, StartReport
 from selfcal.geometry import make_transform, rotation_difference_deg
 from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.options import Loss
+from selfcal.noise import Loss
 from selfcal.solvers.engine.robust import fit_reprojection
 from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.units import mm_to_length
@@ -81,10 +82,9 @@ class GlobalStart:
     def ambiguous(self) -> bool:
         return self.gap < AMBIGUOUS_GAP
 
-    def as_dict(self) -> dict:
-        return {"kind": "global", "candidates": self.candidates, "finalists": self.finalists,
-                "agreeing": self.agreeing, "gap": self.gap if np.isfinite(self.gap) else None,
-                "ambiguous": self.ambiguous}
+    def report(self) -> StartReport:
+        return StartReport(StartKind.GLOBAL, self.candidates, self.finalists, self.agreeing,
+                           self.gap if np.isfinite(self.gap) else None, self.ambiguous)
 
 
 def axis_aligned_rotations() -> np.ndarray:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from selfcal.result import Outlier
+from selfcal.fit_report import Outlier
 from selfcal.session import Session
 from selfcal.solvers.engine.model import ReprojectionModel
 from selfcal.solvers.engine.normal_equations import BlockNormal

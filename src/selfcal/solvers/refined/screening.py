@@ -1,29 +1,32 @@
-"""Wrong correspondences left out by default: the screening of method ``refined`` on the test of
-:mod:`selfcal.solvers.refined.outlier_test`.
+"""The screening stage of method ``refined`` (with the default, linear loss): wrong correspondences left out, on
+the test of :mod:`selfcal.solvers.refined.outlier_test`.
 
-:func:`solve_refined_screened` (method ``refined`` with the default, linear loss) leaves out the failing
-observations (the worst first, no two of one station or one point in a round and none far smaller than the
-worst: a wrong observation drags the others of its station and its point, and a little of every residual,
-along) and solves again, for at most :data:`MAX_ROUNDS` rounds and up to
-:data:`MAX_REMOVED` observations or :data:`MAX_REMOVED_SHARE` of them, and names each in a warning. A wrong
+:func:`screen` leaves out the failing observations (the worst first, no two of one station or one point in a
+round and none far smaller than the worst: a wrong observation drags the others of its station and its point,
+and a little of every residual, along) and solves the session again, for at most :data:`MAX_ROUNDS` rounds and
+up to :data:`MAX_REMOVED` observations or :data:`MAX_REMOVED_SHARE` of them, and names each in a warning. A wrong
 observation can also spoil the start, or bend the fit around itself so that no test fails; when the largest
 residual is far beyond the bulk's noise, a Cauchy fit names the culprits instead (:func:`_robust_suspects`).
 A round whose fit comes out undetermined or with a larger bulk residual is undone (a false alarm whose loss
-leaves a station with too little). With a robust loss given, the down-weighted observations are named and nothing is left out.
+leaves a station with too little). With a robust loss given, nothing is screened: the down-weighted observations
+are named instead.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from selfcal.errors import SelfcalError
-from selfcal.motions import MotionPlan
-from selfcal.result import Calibration, CalibrationWarning, Outlier, WarningKind
+from selfcal.fit_report import Outlier
+from selfcal.noise import Loss
+from selfcal.result import CalibrationWarning, WarningKind
 from selfcal.session import Session, Station
-from selfcal.solvers.refined.noise import solve_refined_auto
-from selfcal.solvers.options import Loss, Options, RefineOptions
+from selfcal.solvers.options import RefineOptions
+from selfcal.solvers.refined.fit import Solved, downweighted_of
 from selfcal.solvers.refined.outlier_test import MIN_ERROR_PX, material_error_px
 
 #: Rounds of leaving out and solving again at most; observations left out at most (the larger of the count
@@ -36,9 +39,27 @@ BATCH_SHARE = 0.3
 #: bulk noise exceeds this many times the expected (``--pixel-noise``), or whose normal matrix is singular, is
 #: fitted again with a Cauchy loss to find the culprits; those it weighs below ROBUST_WEIGHT are left out.
 ROBUST_TRIGGER_SIGMAS, ROBUST_TRIGGER_NOISE, ROBUST_WEIGHT = 20.0, 5.0, 0.1
+#: A round is kept only when the bulk of the residuals grows by at most this factor without its observations.
+NO_WORSE = 1.2
 
 
-def _without(session: Session, outliers: list[Outlier]) -> Session:
+@dataclass(frozen=True)
+class Screening:
+    """What the screening left out and says.
+
+    Attributes
+    ----------
+    outliers : tuple of Outlier
+        The observations left out, in the order they were.
+    warnings : tuple of CalibrationWarning
+        One per observation left out, and one for the suspects left in.
+    """
+
+    outliers: tuple[Outlier, ...] = ()
+    warnings: tuple[CalibrationWarning, ...] = ()
+
+
+def without(session: Session, outliers: list[Outlier]) -> Session:
     """The session with the outliers' observations set to null."""
     column = {name: k for k, name in enumerate(session.point_names)}
     by_station: dict[str, list[int]] = {}
@@ -70,76 +91,65 @@ def independent(suspects: tuple[Outlier, ...], limit: int) -> list[Outlier]:
     return chosen
 
 
-def _robust_suspects(session: Session, plan: MotionPlan, options: RefineOptions,
-                     calibration: Calibration) -> tuple[Outlier, ...]:
+def _robust_suspects(session: Session, options: RefineOptions, solved: Solved, solve: Callable) -> tuple[Outlier, ...]:
     """When no observation of a fit fails the test but its largest residual is far beyond the noise the bulk of
     its residuals show, or the bulk is far beyond the expected noise, or the fit is singular (a wrong
     observation that spoilt the start, or that the fit bent itself around), the observations a Cauchy fit at
     three times the bulk's noise weighs down to under :data:`ROBUST_WEIGHT`."""
-    sigma = calibration.fit.robust_noise_px
-    spoilt = (sigma > ROBUST_TRIGGER_NOISE * options.pixel_noise_px or calibration.uncertainty is None
-              or not np.isfinite(calibration.uncertainty.condition))
-    if not (spoilt or calibration.residuals.max_px > max(MIN_ERROR_PX, ROBUST_TRIGGER_SIGMAS * sigma)):
+    summary = solved.summary
+    sigma = summary.robust_noise_px
+    spoilt = (sigma > ROBUST_TRIGGER_NOISE * options.pixel_noise_px
+              or not np.isfinite(summary.uncertainty.condition))
+    if not (spoilt or summary.residuals.max_px > max(MIN_ERROR_PX, ROBUST_TRIGGER_SIGMAS * sigma)):
         return ()
     try:
-        robust = solve_refined_auto(session, plan, dataclasses.replace(options, loss=Loss.CAUCHY,
-                                                                       loss_scale_px=3 * sigma))
+        robust = solve(session, dataclasses.replace(options, loss=Loss.CAUCHY, loss_scale_px=3 * sigma))
     except SelfcalError:
         return ()
-    return tuple(Outlier(d.station, d.point, d.residual_px, float("nan"), float("nan")) for d in robust.downweighted
+    return tuple(Outlier(d.station, d.point, d.residual_px, float("nan"), float("nan"))
+                 for d in downweighted_of(robust.fit, robust.summary, session)
                  if d.weight < ROBUST_WEIGHT and d.residual_px >= material_error_px(sigma))
 
 
-#: A round is kept only when the bulk of the residuals grows by at most this factor without its observations.
-NO_WORSE = 1.2
-
-
-def _no_worse(refit: Calibration, before: Calibration) -> bool:
+def _no_worse(refit: Solved, before: Solved) -> bool:
     """Whether leaving observations out gave a fit at least as sound: determined, and its bulk residual not
     larger (leaving out wrong observations shrinks it; a fit that lost what it needed grows it)."""
-    uncertainty = refit.uncertainty
-    return (uncertainty is not None and bool(np.isfinite(uncertainty.condition))
-            and refit.fit.robust_noise_px <= NO_WORSE * before.fit.robust_noise_px + 1e-12)
+    return (bool(np.isfinite(refit.summary.uncertainty.condition))
+            and refit.summary.robust_noise_px <= NO_WORSE * before.summary.robust_noise_px + 1e-12)
 
 
-def solve_refined_screened(session: Session, plan: MotionPlan, options: Options = RefineOptions()) -> Calibration:
-    """Method ``refined``: :func:`~selfcal.solvers.refined.noise.solve_refined_auto`, then, with the linear
-    loss, the wrong observations left out (the module docstring)."""
-    options = RefineOptions.of(options)
-    calibration = solve_refined_auto(session, plan, options)
-    if options.loss != Loss.LINEAR:
-        return calibration
+def screen(session: Session, options: RefineOptions, solved: Solved,
+           solve: Callable[[Session, RefineOptions], Solved]) -> tuple[Solved, Screening]:
+    """Screen ``solved`` (the pipeline's solve of ``session``); ``solve(session, options)`` solves another
+    session or loss. Returns the solve kept and the :class:`Screening`."""
     removed: list[Outlier] = []
     current = session
-    budget = max(MAX_REMOVED, int(MAX_REMOVED_SHARE * calibration.residuals.count))
+    budget = max(MAX_REMOVED, int(MAX_REMOVED_SHARE * solved.summary.residuals.count))
     for round_ in range(MAX_ROUNDS):
-        found = calibration.fit.suspects
+        found = solved.suspects
         if not found and round_ == 0:
-            found = _robust_suspects(session, plan, options, calibration)
+            found = _robust_suspects(session, options, solved, solve)
         batch = independent(found, budget - len(removed))
         if not batch:
             break
-        candidate = _without(current, batch)
+        candidate = without(current, batch)
         try:
-            refit = solve_refined_auto(candidate, plan, options)
+            refit = solve(candidate, options)
         except SelfcalError:  # without them the session no longer determines the calibration: keep them
             break
-        if not _no_worse(refit, calibration):  # a false alarm whose loss leaves too little (two points, say)
+        if not _no_worse(refit, solved):  # a false alarm whose loss leaves too little (two points, say)
             break
-        current, calibration = candidate, refit
+        current, solved = candidate, refit
         removed += batch
     warnings = tuple(CalibrationWarning(WarningKind.OUTLIER, (
         f"station {o.station!r}, point {o.point!r} is {o.error_px:.3g} px from where the rest of the data put it "
         + (f"(test {o.statistic:.3g}, critical {o.critical:.3g})" if np.isfinite(o.statistic) else
            "(a robust fit weighs it down)") + ": a wrong correspondence? it is left out")) for o in removed)
-    left = calibration.fit.suspects
+    left = solved.suspects
     if left:
         after = f" after {len(removed)} were left out" if removed else " (leaving them out leaves too little)"
         warnings += (CalibrationWarning(WarningKind.OUTLIER, (
             f"{len(left)} {'more ' if removed else ''}observation(s) fail the outlier test{after} (worst: station "
             f"{left[0].station!r}, point {left[0].point!r}, {left[0].error_px:.3g} px); check the correspondences or "
             "use --loss cauchy")),)
-    if not warnings:
-        return calibration
-    return dataclasses.replace(calibration, warnings=calibration.warnings + warnings,
-                               fit=dataclasses.replace(calibration.fit, outliers=tuple(removed)))
+    return solved, Screening(tuple(removed), warnings)
