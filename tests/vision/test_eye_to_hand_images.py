@@ -1,19 +1,22 @@
 """Eye-to-hand on rendered images: marks on a gripper in front of a fixed camera and a static wall, through
-``simulate --setup eye-to-hand --render``, ``extract --setup eye-to-hand`` and ``solve``; and OpenCV's eye-to-hand
-pipeline (a board on the gripper) on the same poses."""
+``simulate --setup eye-to-hand --render``, ``extract --setup eye-to-hand`` and ``solve``; the trackers' sessions;
+and OpenCV's eye-to-hand pipeline (a board on the gripper) on the same poses."""
 
 from __future__ import annotations
 
 import json
 import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from helpers import assert_near_truth, run_cli
+from selfcal.geometry import invert_transform
+from selfcal.session import Setup
 from selfcal.sim.fixed_camera import gripper_world
 from selfcal.vision.points import Candidates
-from selfcal.vision.tracking import drop_static_candidates
+from selfcal.vision.tracking import TrackingInput, drop_static_candidates
 
 pytestmark = pytest.mark.needs_cv2
 
@@ -48,6 +51,19 @@ def test_candidates_that_stay_put_are_the_static_background():
     kept = drop_static_candidates(images)
     for before, after in zip(images, kept):
         np.testing.assert_array_equal(after.xy, before.xy[5:])
+
+
+def test_the_trackers_sessions_keep_the_recorded_poses_and_the_setup():
+    poses = gripper_world().T_base_flange[:4]
+    names = ("a", "b", "c", "d")
+    inputs = TrackingInput(tuple(np.zeros((4, 3, 5), np.uint8)), poses, 2, names,
+                           tuple(Path(f"{n}.png") for n in names), "mm", 0.2, Setup.EYE_TO_HAND)
+    session = inputs.session(np.arange(8.0).reshape(4, 1, 2), ["0"])
+    assert session.setup == Setup.EYE_TO_HAND and inputs.size == (5, 3)
+    assert session.names == ["c", "a", "b", "d"] == [names[s] for s in inputs.session_order]
+    np.testing.assert_array_equal(session.T_base_flange, poses[[2, 0, 1, 3]])
+    np.testing.assert_array_equal(session.points_px[:, 0], np.arange(8.0).reshape(4, 2)[[2, 0, 1, 3]])
+    np.testing.assert_allclose(inputs.T_scene_mount, invert_transform(poses))
 
 
 @pytest.mark.slow

@@ -57,14 +57,12 @@ def test_blank_and_repetitive_images_are_refused():
 
 def test_a_huge_search_gate_is_bounded_by_the_image():
     # A poor rough calibration gives a gate of thousands of pixels; the window stays within the image size.
-    from types import SimpleNamespace
-
     from selfcal.vision.tracking import TemplateMatcher
 
     image = textured(3)
     point = np.array([160.0, 120.0])
-    matcher = TemplateMatcher([image, shifted(image, 3.0, 2.0)])
+    matcher = TemplateMatcher((image, shifted(image, 3.0, 2.0)))
     matcher.patches = [extract_patch(image, point, 20)]
-    tracker = SimpleNamespace(n_points=1, observed=np.full((2, 1, 2), np.nan), status=[[None], [None]])
-    matcher._match(tracker, 1, [point], [None], [1e9])
-    assert tracker.status[1][0] in (TrackStatus.OK, TrackStatus.LOST, TrackStatus.AMBIGUOUS)
+    positions, statuses = matcher._match(1, [point], [None], [1e9])
+    assert positions.shape == (1, 2) and len(statuses) == 1
+    assert statuses[0] in (TrackStatus.OK, TrackStatus.LOST, TrackStatus.AMBIGUOUS)

@@ -3,19 +3,17 @@ the robot's motion. The board's geometry is never used, only the identity of its
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from selfcal.errors import InputError, SelfcalError
 from selfcal.motions import MotionPlan
 from selfcal.session import Session
 from selfcal.solvers.linear.general import solve_linear
-from selfcal.solvers.options import Options, Prior
+from selfcal.solvers.options import Options
 from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.boards import BoardDetector, chessboard_orders, orient_chessboards
 from selfcal.vision.status import TrackStatus
-from selfcal.vision.tracking import (PointsSpec, Tracks, build_session, farthest_point_sampling, predict_pixels,
+from selfcal.vision.tracking import (PointsSpec, Tracks, TrackingInput, farthest_point_sampling, predict_pixels,
                                      rough_prediction)
 
 #: Rounds of renumbering a chessboard against the rough calibration's prediction.
@@ -26,30 +24,29 @@ NUMBERING_POINTS = 40
 SEED_RADIUS_PX = 20
 
 
-def _linear_prediction(session, poses: np.ndarray, pixel_noise_px: float) -> np.ndarray:
-    """Every corner predicted at every pose through the linear method's calibration of at most
-    :data:`NUMBERING_POINTS` well-spread corners, every corner placed from the reference and the pure
-    translations alone: the stations whose numbering the reference fixes."""
+def _linear_prediction(session: Session, T_scene_mount: np.ndarray, pixel_noise_px: float) -> np.ndarray:
+    """Every corner predicted ``(S, C, 2)`` at the images' mount poses ``T_scene_mount (S, 4, 4)`` through the
+    linear method's calibration of at most :data:`NUMBERING_POINTS` well-spread corners, every corner placed
+    from the reference and the pure translations alone: the stations whose numbering the reference fixes."""
     plan = MotionPlan.of(session)
     reference = session.points_px[plan.reference_index]
     seen = np.flatnonzero(np.all(np.isfinite(reference), axis=1))
     subset = seen[farthest_point_sampling(reference[seen], NUMBERING_POINTS)]
     few = Session.from_arrays(session.T_base_flange, session.points_px[:, subset], length_unit=session.length_unit,
-                              image_size=session.image_size, names=session.names, reference=session.reference)
+                              image_size=session.image_size, names=session.names, reference=session.reference,
+                              setup=session.setup)
     rough = solve_linear(few, plan, Options(pixel_noise_px=pixel_noise_px))  # same poses: the same plan
     trusted = [plan.reference_index, *(m.index for m in plan.translations)]
     points = triangulate_points(rough.K, rough.distortion.vector,
-                                session.T_base_flange[trusted] @ rough.T_flange_camera, session.points_px[trusted])
-    predicted = predict_pixels(rough, np.nan_to_num(points), poses)
+                                session.T_scene_mount[trusted] @ rough.T_mount_camera, session.points_px[trusted])
+    predicted = predict_pixels(rough, np.nan_to_num(points), T_scene_mount)
     predicted[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
     return predicted
 
 
-def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int, board, length_unit: str,
-                               size: tuple[int, int], pixel_noise_px: float, prior: Prior | None,
-                               notes: list[str]) -> np.ndarray:
-    """Renumber each image's chessboard to fit the robot's motion: the numbering nearest the corners'
-    prediction (until no image changes).
+def check_chessboard_numbering(corners: np.ndarray, inputs: TrackingInput, board) -> tuple[np.ndarray, list[str]]:
+    """Renumber each image's chessboard ``corners (S, C, 2)`` to fit the robot's motion: the numbering nearest
+    the corners' prediction (until no image changes); the corners and a note if it could not be checked.
 
     The prediction comes from the linear method where the motions allow it (no prior given), the corners
     placed from the reference and the pure translations, whose numbering the reference fixes; with a prior,
@@ -58,21 +55,20 @@ def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int,
     degenerate camera (measured: fu 22 px for 800).
     """
     orders = chessboard_orders(board.cols, board.rows)
-    names = [str(s) for s in range(len(corners))]
+    T_scene_mount = inputs.T_scene_mount
     for _ in range(NUMBERING_ROUNDS):
-        session = build_session(corners, poses, names, names, ref, length_unit, size, names[:0], Path("."))
+        session = inputs.session(corners, ())
         try:
-            if prior is None:
-                predicted = _linear_prediction(session, poses, pixel_noise_px)
+            if inputs.prior is None:
+                predicted = _linear_prediction(session, T_scene_mount, inputs.pixel_noise_px)
             else:
-                _, predicted = rough_prediction(session, poses, pixel_noise_px, prior)
+                predicted = rough_prediction(session, T_scene_mount, inputs.pixel_noise_px, inputs.prior).pixels
         except SelfcalError as error:
-            notes.append(f"the chessboard numbering could not be checked against the robot's motion ({error}); "
-                         "it relies on the camera rolling less than 90 degrees between images")
-            return corners
+            return corners, [f"the chessboard numbering could not be checked against the robot's motion ({error}); "
+                             "it relies on the camera rolling less than 90 degrees between images"]
         changed = False
         for s in range(len(corners)):
-            if s == ref or not np.all(np.isfinite(corners[s])):
+            if s == inputs.ref or not np.all(np.isfinite(corners[s])):
                 continue
             distance = [np.linalg.norm(corners[s][o] - predicted[s], axis=1) for o in orders]
             cost = [np.median(d[np.isfinite(d)]) if np.isfinite(d).any() else np.inf for d in distance]
@@ -82,7 +78,7 @@ def check_chessboard_numbering(corners: np.ndarray, poses: np.ndarray, ref: int,
                 changed = True
         if not changed:
             break
-    return corners
+    return corners, []
 
 
 def _chosen_ids(corners_ref: np.ndarray, spec: PointsSpec, board, reference_name: str) -> list[int]:
@@ -109,23 +105,37 @@ def _chosen_ids(corners_ref: np.ndarray, spec: PointsSpec, board, reference_name
     return ids
 
 
-def track_board(detector: BoardDetector, gray: list[np.ndarray], ref: int, spec: PointsSpec, images: list[Path],
-                poses: np.ndarray, length_unit: str, pixel_noise_px: float, prior: Prior | None) -> Tracks:
-    """The chosen board corners in every image, by id."""
-    board = detector.board
-    corners = np.array([detector.detect(image) for image in gray])
-    notes = [f"image {images[s].name}: the board was not found" for s in range(len(gray))
-             if not np.isfinite(corners[s]).any()]
-    if board.kind == "chessboard":
-        corners = orient_chessboards(corners, ref, board.cols, board.rows)
-        corners = check_chessboard_numbering(corners, poses, ref, board, length_unit, gray[0].shape[::-1],
-                                             pixel_noise_px, prior, notes)
-    if not np.all(np.isfinite(corners[ref]), axis=1).any():
-        raise InputError(f"{images[ref].name} (the reference image): the board was not found")
-    ids = _chosen_ids(corners[ref], spec, board, images[ref].name)
-    observed = corners[:, ids]
-    status = [tuple(TrackStatus.OK if np.all(np.isfinite(p)) else TrackStatus.LOST for p in station)
-              for station in observed]
-    status[ref] = (TrackStatus.REFERENCE,) * len(ids)
-    return Tracks(observed, tuple(str(i) for i in ids), tuple(notes), tuple(np.zeros((0, 2)) for _ in gray), None,
-                  tuple(status))
+class BoardTracker:
+    """Board corners by id, over one set of images.
+
+    Parameters
+    ----------
+    inputs : TrackingInput
+    detector : BoardDetector
+    spec : PointsSpec
+        ``all`` corners, ``auto``, corner ``ids`` or pixel ``seeds`` in the reference image.
+    """
+
+    def __init__(self, inputs: TrackingInput, detector: BoardDetector, spec: PointsSpec):
+        self.inputs, self.detector, self.spec = inputs, detector, spec
+
+    def run(self) -> Tracks:
+        """The chosen board corners in every image, by id."""
+        gray, ref, images = self.inputs.gray, self.inputs.ref, self.inputs.images
+        board = self.detector.board
+        corners = np.array([self.detector.detect(image) for image in gray])
+        notes = [f"image {images[s].name}: the board was not found" for s in range(len(gray))
+                 if not np.isfinite(corners[s]).any()]
+        if board.kind == "chessboard":
+            corners = orient_chessboards(corners, ref, board.cols, board.rows)
+            corners, more = check_chessboard_numbering(corners, self.inputs, board)
+            notes += more
+        if not np.all(np.isfinite(corners[ref]), axis=1).any():
+            raise InputError(f"{images[ref].name} (the reference image): the board was not found")
+        ids = _chosen_ids(corners[ref], self.spec, board, images[ref].name)
+        observed = corners[:, ids]
+        status = [tuple(TrackStatus.OK if np.all(np.isfinite(p)) else TrackStatus.LOST for p in station)
+                  for station in observed]
+        status[ref] = (TrackStatus.REFERENCE,) * len(ids)
+        return Tracks(observed, tuple(str(i) for i in ids), tuple(notes), tuple(np.zeros((0, 2)) for _ in gray), None,
+                      tuple(status))

@@ -31,16 +31,17 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.motions import MotionKind, classify_poses
-from selfcal.session import Session, Setup, scene_mount_poses
+from selfcal.session import Session, Setup
 from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
 from selfcal.vision.progress import progress
-from selfcal.vision.board_tracking import track_board
+from selfcal.vision.board_tracking import BoardTracker
 from selfcal.vision.boards import BoardDetector, parse_board
 from selfcal.vision.feature_tracking import DEFAULT_COUNT, FeatureTracker
 from selfcal.vision.masks import load_mask
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.status import TrackStatus
-from selfcal.vision.tracking import CandidateMatcher, TemplateMatcher, Tracker, build_session, parse_points_spec
+from selfcal.vision.tracking import (CandidateMatcher, PointTracker, TemplateMatcher, Tracker, Tracks, TrackingInput,
+                                     parse_points_spec)
 
 DETECTORS = ("circles", "crosses", "template", "features", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT")
 
@@ -113,10 +114,11 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     mask : pathlib.Path, optional
         Regions where no natural feature may be taken (:mod:`selfcal.vision.masks`); ``features`` only.
     setup : Setup or str
-        ``eye-to-hand``: the points are on the gripper and the camera is fixed. The points are tracked through
-        the mount's poses in the scene frame (:func:`selfcal.session.scene_mount_poses`), where the tracking's
-        predictions hold as they do for eye-in-hand, and a point detector's candidates that stay at one pixel
-        in most images (the static background) are left out. ``prior`` then holds ``T_base_camera``.
+        ``eye-to-hand``: the points are on the gripper and the camera is fixed. The trackers' rough calibrations
+        are eye-to-hand sessions, their predictions go through the mount's poses in the scene frame
+        (:func:`selfcal.session.scene_mount_poses`), where they hold as they do for eye-in-hand, and a point
+        detector's candidates that stay at one pixel in most images (the static background) are left out.
+        ``prior`` then holds ``T_base_camera``.
 
     Raises
     ------
@@ -141,9 +143,9 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
         raise InputError(f"--mask applies to --detector features, not {detector}")
     mask_image = None if mask is None else load_mask(mask, (width, height))
     setup = Setup.parse(setup, "--setup")
-    fixed = setup == Setup.EYE_TO_HAND
-    tracks = _track(detector, gray, ref, points, images, scene_mount_poses(poses, setup), names,
-                    length_unit, pixel_noise_px, prior, mask_image, drop_static=fixed)
+    inputs = TrackingInput(tuple(gray), np.asarray(poses, float), ref, tuple(names), tuple(images), length_unit,
+                           pixel_noise_px, setup, prior)
+    tracks = _track(detector, inputs, points, mask_image)
     seen = np.all(np.isfinite(tracks.observed), axis=2)
     for k in range(tracks.observed.shape[1]):
         if seen[:, k].sum() < 2:
@@ -153,29 +155,29 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
                              "the overlays)")
     notes = [*tracks.notes, *(f"image {images[s].name}: no point found; the station is kept with every point null"
                               for s in np.flatnonzero(~seen.any(axis=1)))]
-    session = build_session(tracks.observed, poses, names, images, ref, length_unit, (width, height),
-                            tracks.point_names, session_dir, setup)
+    session = inputs.session(tracks.observed, tracks.point_names, session_dir)
     return Extraction(session, tuple(notes), tracks.candidates, tracks.predicted, tracks.status, tuple(images),
                       tuple(names), tracks.dropped)
 
 
-def _track(detector: str, gray, ref, points, images, poses, names, length_unit, pixel_noise_px, prior, mask,
-           drop_static: bool = False):
+def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.ndarray | None) -> Tracks:
+    """The tracker of ``detector`` over ``inputs``, run."""
+    tracker: PointTracker
     if detector.startswith(("chessboard:", "charuco:")):
-        return track_board(BoardDetector(parse_board(detector)), gray, ref, parse_points_spec(points, board=True),
-                           images, poses, length_unit, pixel_noise_px, prior)
-    if detector == "features":
-        spec = parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False)
-        return FeatureTracker(gray, poses, ref, spec, names, images, length_unit, pixel_noise_px, prior, mask).run()
-    matchers = {"circles": lambda: CandidateMatcher(CircleDetector(), gray, drop_static=drop_static),
-                "crosses": lambda: CandidateMatcher(CrossDetector(), gray, drop_static=drop_static),
-                "template": lambda: TemplateMatcher(gray)}
-    if detector not in matchers:
-        raise InputError(f"unknown detector {detector!r}; use {', '.join(DETECTORS[:-1])} or {DETECTORS[-1]}")
-    spec = parse_points_spec(points, board=False)
-    kinds = [m.kind for m in classify_poses(poses, ref, length_unit)]
-    return Tracker(matchers[detector](), gray, poses, ref, kinds, spec, names, images, length_unit, pixel_noise_px,
-                   prior).run()
+        tracker = BoardTracker(inputs, BoardDetector(parse_board(detector)), parse_points_spec(points, board=True))
+    elif detector == "features":
+        tracker = FeatureTracker(inputs, parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False), mask)
+    else:
+        # with a fixed camera, the candidates that stay put are the background
+        drop_static = inputs.setup == Setup.EYE_TO_HAND
+        matchers = {"circles": lambda: CandidateMatcher(CircleDetector(), inputs.gray, drop_static=drop_static),
+                    "crosses": lambda: CandidateMatcher(CrossDetector(), inputs.gray, drop_static=drop_static),
+                    "template": lambda: TemplateMatcher(inputs.gray)}
+        if detector not in matchers:
+            raise InputError(f"unknown detector {detector!r}; use {', '.join(DETECTORS[:-1])} or {DETECTORS[-1]}")
+        spec = parse_points_spec(points, board=False)
+        tracker = Tracker(inputs, matchers[detector](), spec)
+    return tracker.run()
 
 
 def _default_reference(poses: np.ndarray, length_unit: str) -> int:

@@ -10,9 +10,9 @@ through the robot's recorded motion:
    search of :mod:`selfcal.solvers.refined.global_start` on the best-seen tracks. Then ``refined`` with a
    Huber loss and ``k1k2`` distortion on the winning tracks.
 2. **Growth.** Every track is triangulated through the current calibration; an observation farther than
-   the gate (:func:`gate_of`) from its prediction is dropped (the worst first, until the track agrees with itself); every
-   track is predicted in every image that lacks it and takes the keypoint there whose descriptor is
-   clearly the nearest to its own; the tracks are calibrated again; until no track grows.
+   the gate (:func:`gate_of`) from its prediction is dropped (the worst first, until the track agrees with
+   itself); every track is predicted in every image that lacks it and takes the keypoint there whose
+   descriptor is clearly the nearest to its own; the tracks are calibrated again; until no track grows.
 3. **Sub-pixel.** Each observation is refined against its track's reference patch (at the reference image,
    else the first image that sees it): an affine warp, started from the local map the calibration predicts,
    fitted by enhanced correlation (:func:`selfcal.vision.template.align_patch`); an observation whose patch
@@ -25,8 +25,6 @@ through the robot's recorded motion:
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -45,7 +43,7 @@ from selfcal.vision.progress import progress
 from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
-from selfcal.vision.tracking import (Tracks, build_session, calibration_affine, farthest_point_sampling,
+from selfcal.vision.tracking import (PointsSpec, Tracks, TrackingInput, calibration_affine, farthest_point_sampling,
                                      predict_pixels, rough_options)
 
 #: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
@@ -87,34 +85,24 @@ class FeatureTracker:
 
     Parameters
     ----------
-    gray : list of numpy.ndarray
-        The images (8-bit gray), in station order.
-    poses : numpy.ndarray, shape (S, 4, 4)
-        ``T_base_flange`` of each image.
-    ref : int
-        The reference image.
+    inputs : TrackingInput
+        Its prior starts the tracks when the session has no pure translations and rotations.
     spec : PointsSpec
         ``auto`` or pixel ``seeds`` in the reference image.
-    names, images : list
-        Station names and image files (for the sessions and the notes).
-    length_unit : str
-    pixel_noise_px : float
-    prior : Prior, optional
-        Start when the session has no pure translations and rotations.
     mask : numpy.ndarray, optional, shape (H, W)
         0 where no keypoint may be (the robot, moving parts).
     """
 
-    def __init__(self, gray, poses, ref, spec, names, images, length_unit, pixel_noise_px, prior=None, mask=None):
-        self.gray, self.poses, self.ref, self.spec = gray, poses, ref, spec
-        self.names, self.images, self.length_unit = names, images, length_unit
-        self.pixel_noise_px, self.prior = pixel_noise_px, prior
-        self.size = gray[0].shape[::-1]
+    def __init__(self, inputs: TrackingInput, spec: PointsSpec, mask: np.ndarray | None = None):
+        self.inputs, self.spec = inputs, spec
+        self.gray, self.ref, self.size = inputs.gray, inputs.ref, inputs.size
+        self.T_scene_mount = inputs.T_scene_mount  # (S, 4, 4), the camera's mount in the points' frame
         self.notes: list[str] = []
         cv2.setRNGSeed(0)  # MAGSAC's and FLANN's sampling: the same images give the same tracks
-        self.keypoints: list[Keypoints] = [detect_keypoints(image, mask) for image in progress(gray, "finding features")]
+        self.keypoints: list[Keypoints] = [detect_keypoints(image, mask)
+                                           for image in progress(self.gray, "finding features")]
         matches = {pair: match_keypoints(self.keypoints[pair[0]], self.keypoints[pair[1]])
-                   for pair in station_pairs(poses, ref)}
+                   for pair in station_pairs(self.T_scene_mount, self.ref)}
         tracks = assemble_tracks(self.keypoints, matches)
         if tracks.conflicting:
             self.notes.append(f"{tracks.conflicting} match chains joined two keypoints of one image and were dropped")
@@ -130,12 +118,11 @@ class FeatureTracker:
 
     def _session(self, columns: np.ndarray) -> Session:
         """The tracks ``columns`` as a session (the reference first), each point named by its track id."""
-        return build_session(self.observed[:, columns], self.poses, self.names, self.images, self.ref,
-                             self.length_unit, self.size, [str(k) for k in columns], Path("."))
+        return self.inputs.session(self.observed[:, columns], [str(k) for k in columns])
 
     def _calibrate(self, columns: np.ndarray, start: Prior | None) -> Calibration:
         return calibrate(self._session(columns), Method.REFINED,
-                         rough_options(self.pixel_noise_px, start, DistortionModel.K1K2))
+                         rough_options(self.inputs.pixel_noise_px, start, DistortionModel.K1K2))
 
     def _forget(self, mask: np.ndarray) -> None:
         """Drop the observations where ``mask (S, T)`` is set."""
@@ -167,11 +154,11 @@ class FeatureTracker:
         plan = MotionPlan.of(session)
         if len(plan.translations) >= 3 and len(plan.rotating) >= 2:
             return self._calibrate(*self._ransac_linear(plan))
-        # the prior, or without one refined's global search (selfcal.solvers.refined.global_start) on the best-seen tracks
-        return self._calibrate(self._well_seen(ROUGH_TRACKS), self.prior)
+        # the prior, or without one refined's global search (solvers.refined.global_start) on the best-seen tracks
+        return self._calibrate(self._well_seen(ROUGH_TRACKS), self.inputs.prior)
 
     def _ransac_linear(self, plan: MotionPlan) -> tuple[np.ndarray, Prior]:
-        order = [self.ref, *[s for s in range(len(self.gray)) if s != self.ref]]  # session order -> image
+        order = self.inputs.session_order  # session order -> image
         translations = [order[m.index] for m in plan.translations]
         rotating = [order[m.index] for m in plan.rotating]
         seen = self.seen
@@ -186,7 +173,7 @@ class FeatureTracker:
         for _ in range(START_ITERATIONS):
             sample = rng.choice(candidates, START_SAMPLE, replace=False)
             try:
-                linear = solve_linear(self._session(sample), plan, Options(pixel_noise_px=self.pixel_noise_px))
+                linear = solve_linear(self._session(sample), plan, Options(pixel_noise_px=self.inputs.pixel_noise_px))
             except SelfcalError:
                 continue
             inliers = candidates[self._agrees(linear, candidates, START_GATE_PX)]
@@ -205,10 +192,10 @@ class FeatureTracker:
 
     def _errors(self, calibration: Calibration, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reprojection distances ``(S, len(columns))`` (NaN where unseen or unplaced) and the points."""
-        T_base_camera = self.poses @ calibration.T_flange_camera
-        points = triangulate_points(calibration.K, calibration.distortion.vector, T_base_camera,
+        T_scene_camera = self.T_scene_mount @ calibration.T_mount_camera
+        points = triangulate_points(calibration.K, calibration.distortion.vector, T_scene_camera,
                                     self.observed[:, columns])
-        predicted = predict_pixels(calibration, np.nan_to_num(points), self.poses)
+        predicted = predict_pixels(calibration, np.nan_to_num(points), self.T_scene_mount)
         error = np.linalg.norm(predicted - self.observed[:, columns], axis=2)
         error[:, ~np.all(np.isfinite(points), axis=1)] = np.nan
         return error, points
@@ -240,7 +227,7 @@ class FeatureTracker:
         """Step 2's guided matching: observations added."""
         descriptors = self._track_descriptors()
         placed = np.all(np.isfinite(points), axis=1)
-        predicted = predict_pixels(calibration, np.nan_to_num(points), self.poses)
+        predicted = predict_pixels(calibration, np.nan_to_num(points), self.T_scene_mount)
         width, height = self.size
         added = 0
         for s, found in enumerate(self.keypoints):
@@ -293,7 +280,7 @@ class FeatureTracker:
             for s in np.flatnonzero(seen[:, t]):
                 if s == a:
                     continue
-                affine = calibration_affine(calibration, points[t], self.poses[a], self.poses[s])
+                affine = calibration_affine(calibration, points[t], self.T_scene_mount[a], self.T_scene_mount[s])
                 position, correlation = (None, 0.0) if affine is None else align_patch(
                     images[s], patch, self.observed[s, t], affine, SUBPIXEL_SEARCH)
                 if position is not None and correlation >= MIN_ALIGNMENT:
@@ -324,9 +311,9 @@ class FeatureTracker:
     def _image_and_depth(self, calibration: Calibration, points: np.ndarray, columns: np.ndarray) -> np.ndarray:
         """Each track's anchor pixel and its log depth there, scaled to the image size: ``(len(columns), 3)``."""
         anchor = self._anchors()[columns]
-        T_camera_base = np.linalg.inv(self.poses[anchor] @ calibration.T_flange_camera)
+        T_camera_scene = np.linalg.inv(self.T_scene_mount[anchor] @ calibration.T_mount_camera)
         homogeneous = np.column_stack([points[columns], np.ones(len(columns))])
-        depth = np.einsum("tij,tj->ti", T_camera_base[:, :3], homogeneous)[:, 2]
+        depth = np.einsum("tij,tj->ti", T_camera_scene[:, :3], homogeneous)[:, 2]
         log_depth = np.log(np.maximum(depth, 1e-9) / np.median(depth))
         return np.column_stack([self.observed[anchor, columns], max(self.size) * log_depth])
 
@@ -336,7 +323,7 @@ class FeatureTracker:
         wrong = np.zeros(self.keypoint.shape, bool)
         for _ in range(WRONG_ROUNDS):
             calibration = self._calibrate(columns, prior_of(calibration))
-            predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_base), self.poses)
+            predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_scene), self.T_scene_mount)
             error = np.linalg.norm(predicted - self.observed[:, columns], axis=2)
             beyond = error > gate_of(error)
             if not beyond.any():
@@ -376,7 +363,7 @@ class FeatureTracker:
         observed = self.observed[:, kept]
         status = tuple(tuple((TrackStatus.REFERENCE if s == self.ref else TrackStatus.OK) if np.all(np.isfinite(p))
                              else TrackStatus.UNMATCHED for p in row) for s, row in enumerate(observed))
-        predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_base), self.poses)
+        predicted = predict_pixels(calibration, np.nan_to_num(calibration.points_scene), self.T_scene_mount)
         no_candidates = tuple(np.zeros((0, 2)) for _ in self.gray)  # thousands of keypoints would hide the tracks
         return Tracks(observed, tuple(str(t) for t in kept), tuple(self.notes), no_candidates, predicted, status,
                       tuple(self.dropped))

@@ -72,13 +72,14 @@ def detect_keypoints(image: np.ndarray, mask: np.ndarray | None = None,
     return Keypoints(xy, descriptors.astype(np.float32), np.array([k.size for k in found], float) / scale)
 
 
-def station_pairs(T_base_flange: np.ndarray, ref: int, per_image: int = PAIRS_PER_IMAGE) -> list[tuple[int, int]]:
+def station_pairs(T_scene_mount: np.ndarray, ref: int, per_image: int = PAIRS_PER_IMAGE) -> list[tuple[int, int]]:
     """Station pairs ``(i, j)``, ``i < j``, to match: each with the reference and with its ``per_image``
-    nearest stations by relative flange rotation (ties by flange distance)."""
-    S = len(T_base_flange)
-    angle = np.array([[rotation_difference_deg(T_base_flange[i, :3, :3], T_base_flange[j, :3, :3])
+    nearest stations by relative rotation of the camera's mount (ties by its distance), its poses in the
+    points' frame ``T_scene_mount (S, 4, 4)`` (``T_base_flange`` eye-in-hand)."""
+    S = len(T_scene_mount)
+    angle = np.array([[rotation_difference_deg(T_scene_mount[i, :3, :3], T_scene_mount[j, :3, :3])
                        for j in range(S)] for i in range(S)])
-    distance = np.linalg.norm(T_base_flange[:, None, :3, 3] - T_base_flange[None, :, :3, 3], axis=2)
+    distance = np.linalg.norm(T_scene_mount[:, None, :3, 3] - T_scene_mount[None, :, :3, 3], axis=2)
     pairs = {(min(ref, j), max(ref, j)) for j in range(S) if j != ref}
     for i in range(S):
         order = np.lexsort((distance[i], angle[i]))

@@ -1,8 +1,17 @@
 """Tracking points through the images: which candidate is the same physical point at every station.
 
-Two matchers share one protocol (:class:`CandidateMatcher` for the circle and cross detectors, whose
+Every tracker (:class:`Tracker` here, :class:`~selfcal.vision.board_tracking.BoardTracker`,
+:class:`~selfcal.vision.feature_tracking.FeatureTracker`) follows :class:`PointTracker`: made from one
+:class:`TrackingInput` (the images, the recorded poses, the setup, the rough calibrations' settings) and its own
+options, its ``run()`` gives the :class:`Tracks` in image order. Its rough calibrations are sessions of the setup
+(:meth:`TrackingInput.session`, the reference first as in the session file); their predictions go through the
+camera's mount in the points' frame (:func:`selfcal.session.scene_mount_poses`), so they hold for eye-in-hand and
+eye-to-hand alike.
+
+Two matchers follow :class:`Matcher` (:class:`CandidateMatcher` for the circle and cross detectors, whose
 candidates are found in every image and refined; :class:`TemplateMatcher` for texture patches, found again
-by correlation), and one :class:`Tracker` runs the rounds with either:
+by correlation): each gives a station's positions and statuses, which the :class:`Tracker` keeps. The
+:class:`Tracker` runs the rounds with either:
 
 1. what the robot's motion type allows before any calibration: after a pure translation the points move
    along lines through the focus of expansion of the SIFT matches; after a rotation they follow the
@@ -19,6 +28,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -27,13 +37,13 @@ from scipy.spatial import cKDTree
 from selfcal.camera import DistortionModel, project
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import invert_transform
-from selfcal.motions import MotionKind
+from selfcal.motions import MotionKind, classify_poses
 from selfcal.result import Calibration
-from selfcal.session import Session, Setup
+from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Loss, Method, Prior, RefineOptions
-from selfcal.vision.correspondence import (SiftMatcher, apply_homography, assign, homography_affine, match_rotation,
-                                           match_translation, rotation_homography, translation_model)
+from selfcal.vision.correspondence import (SiftMatcher, TranslationModel, apply_homography, assign, homography_affine,
+                                           match_rotation, match_translation, rotation_homography, translation_model)
 from selfcal.vision.points import Candidates
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import extract_patch, match_template
@@ -72,6 +82,80 @@ class Tracks:
     predicted: np.ndarray | None
     status: tuple[tuple[TrackStatus, ...], ...]
     dropped: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class TrackingInput:
+    """What every tracker reads.
+
+    Attributes
+    ----------
+    gray : tuple of numpy.ndarray, shape (H, W)
+        The images, 8-bit gray, in image order.
+    T_base_flange : numpy.ndarray, shape (S, 4, 4)
+        The recorded flange pose of each image, translations in ``length_unit``.
+    ref : int
+        The reference image.
+    names : tuple of str
+        Station names.
+    images : tuple of pathlib.Path
+        The image files.
+    length_unit : str
+    pixel_noise_px : float
+        Expected noise, for the rough calibrations that check the correspondences.
+    setup : Setup
+    prior : Prior, optional
+        Start of the rough calibrations; its mount pose is ``T_mount_camera`` (``T_base_camera`` eye-to-hand).
+    """
+
+    gray: tuple[np.ndarray, ...]
+    T_base_flange: np.ndarray
+    ref: int
+    names: tuple[str, ...]
+    images: tuple[Path, ...]
+    length_unit: str
+    pixel_noise_px: float
+    setup: Setup = Setup.EYE_IN_HAND
+    prior: Prior | None = None
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` of the images."""
+        return self.gray[0].shape[::-1]
+
+    @property
+    def T_scene_mount(self) -> np.ndarray:
+        """The camera's mount in the points' frame at every image, ``(S, 4, 4)``
+        (:func:`selfcal.session.scene_mount_poses`)."""
+        return scene_mount_poses(self.T_base_flange, self.setup)
+
+    @property
+    def session_order(self) -> list[int]:
+        """The image of each station of :meth:`session`: the reference first, then the others in image order."""
+        return [self.ref, *[s for s in range(len(self.gray)) if s != self.ref]]
+
+    def session(self, observed: np.ndarray, point_names, session_dir: Path | None = None) -> Session:
+        """The points ``observed (S, N, 2)`` (image order) as a session of the setup, in :attr:`session_order`.
+
+        Image paths relative to ``session_dir`` if given (the session file's), none otherwise (a rough
+        calibration's).
+        """
+        order = self.session_order
+        images = None
+        if session_dir is not None:
+            folder = Path(session_dir).resolve()
+            images = [Path(os.path.relpath(Path(self.images[s]).resolve(), folder)).as_posix() for s in order]
+        return Session.from_arrays(self.T_base_flange[order], observed[order], length_unit=self.length_unit,
+                                   image_size=self.size, names=[self.names[s] for s in order],
+                                   point_names=tuple(point_names), images=images, setup=self.setup)
+
+
+class PointTracker(Protocol):
+    """What every tracker is: made from a :class:`TrackingInput` and its own options (a matcher, a board
+    detector, a points spec), then run once."""
+
+    def run(self) -> Tracks:
+        """The points at every image."""
 
 
 @dataclass(frozen=True)
@@ -131,21 +215,11 @@ def farthest_point_sampling(points: np.ndarray, count: int) -> list[int]:
     return chosen
 
 
-def predict_pixels(calibration: Calibration, points_base: np.ndarray, T_base_flange: np.ndarray) -> np.ndarray:
-    """Pixels ``(S, N, 2)`` of base-frame points through a calibration at every pose (NaN behind the camera)."""
-    T_camera_base = invert_transform(T_base_flange @ calibration.T_flange_camera)
-    return project(calibration.K, calibration.distortion, T_camera_base, points_base)
-
-
-def build_session(observed: np.ndarray, poses: np.ndarray, names: list[str], images: list, ref: int,
-                  length_unit: str, size: tuple[int, int], point_names, session_dir: Path,
-                  setup: Setup = Setup.EYE_IN_HAND) -> Session:
-    """The session of what is observed, the reference station first, image paths relative to ``session_dir``."""
-    order = [ref, *[s for s in range(len(images)) if s != ref]]
-    relative = [Path(os.path.relpath(Path(images[s]).resolve(), Path(session_dir).resolve())).as_posix() for s in order]
-    return Session.from_arrays(poses[order], observed[order], length_unit=length_unit, image_size=size,
-                               names=[names[s] for s in order], point_names=tuple(point_names), images=relative,
-                               setup=setup)
+def predict_pixels(calibration: Calibration, points_scene: np.ndarray, T_scene_mount: np.ndarray) -> np.ndarray:
+    """Pixels ``(S, N, 2)`` of points in the scene frame through a calibration, the camera's mount at
+    ``T_scene_mount (S, 4, 4)`` (NaN behind the camera)."""
+    T_camera_scene = invert_transform(T_scene_mount @ calibration.T_mount_camera)
+    return project(calibration.K, calibration.distortion, T_camera_scene, points_scene)
 
 
 def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: DistortionModel) -> RefineOptions:
@@ -155,24 +229,45 @@ def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: Distor
                          distortion=distortion, robot_noise=None, prior=prior)
 
 
-def rough_prediction(session: Session, poses: np.ndarray, pixel_noise_px: float, prior: Prior | None):
-    """A rough calibration (``refined``, Huber loss, no distortion) of what is matched so far, and every point's
-    predicted pixels at every pose (NaN for points it could not place)."""
+@dataclass(frozen=True)
+class RoughPrediction:
+    """A rough calibration of what is matched so far and what it predicts, in image order.
+
+    Attributes
+    ----------
+    calibration : Calibration
+    T_scene_mount : numpy.ndarray, shape (S, 4, 4)
+        The camera's mount in the points' frame at every image.
+    pixels : numpy.ndarray, shape (S, N, 2)
+        Every point at every image, NaN for the points it could not place.
+    """
+
+    calibration: Calibration
+    T_scene_mount: np.ndarray
+    pixels: np.ndarray
+
+
+def rough_prediction(session: Session, T_scene_mount: np.ndarray, pixel_noise_px: float,
+                     prior: Prior | None) -> RoughPrediction:
+    """A rough calibration (``refined``, Huber loss, no distortion) of what is matched so far (``session``), and
+    every point's predicted pixels at the mount poses ``T_scene_mount (S, 4, 4)`` of the images."""
     rough = calibrate(session, Method.REFINED, rough_options(pixel_noise_px, prior, DistortionModel.NONE))
-    predicted = predict_pixels(rough, np.nan_to_num(rough.points_base), poses)
-    predicted[:, ~np.all(np.isfinite(rough.points_base), axis=1)] = np.nan
-    return rough, predicted
+    predicted = predict_pixels(rough, np.nan_to_num(rough.points_scene), T_scene_mount)
+    predicted[:, ~np.all(np.isfinite(rough.points_scene), axis=1)] = np.nan
+    return RoughPrediction(rough, T_scene_mount, predicted)
 
 
-def calibration_affine(calibration: Calibration, point: np.ndarray, T_base_flange_ref: np.ndarray,
-                        T_base_flange_station: np.ndarray):
-    """Local affine map of a patch, treating it as facing the reference camera at the point's depth."""
-    T_base_camera = T_base_flange_ref @ calibration.T_flange_camera
-    depth = (invert_transform(T_base_camera) @ np.append(point, 1.0))[2]
+def calibration_affine(calibration: Calibration, point: np.ndarray, T_scene_mount_ref: np.ndarray,
+                       T_scene_mount_station: np.ndarray) -> np.ndarray | None:
+    """Local affine map ``(2, 2)`` of a patch around ``point`` (scene frame) from the reference image to a
+    station's, treating the patch as facing the reference camera at the point's depth; None where the
+    calibration cannot place it."""
+    T_scene_camera = T_scene_mount_ref @ calibration.T_mount_camera
+    depth = (invert_transform(T_scene_camera) @ np.append(point, 1.0))[2]
     step = depth / calibration.intrinsics.fu
-    offsets = np.array([point, point + step * T_base_camera[:3, 0], point + step * T_base_camera[:3, 1]])
-    ref = predict_pixels(calibration, offsets, T_base_flange_ref[None])[0]
-    there = predict_pixels(calibration, offsets, T_base_flange_station[None])[0]
+    offsets = np.array([point, point + step * T_scene_camera[:3, 0], point + step * T_scene_camera[:3, 1]])
+    ref = predict_pixels(calibration, offsets, T_scene_mount_ref[None])[0]
+    there = predict_pixels(calibration, offsets, T_scene_mount_station[None])[0]
     A_ref = np.column_stack([ref[1] - ref[0], ref[2] - ref[0]])
     A_there = np.column_stack([there[1] - there[0], there[2] - there[0]])
     if not (np.all(np.isfinite(A_ref)) and np.all(np.isfinite(A_there))):
@@ -201,11 +296,37 @@ def drop_static_candidates(candidates: list[Candidates]) -> list[Candidates]:
     return kept
 
 
+#: What a matcher finds at a station: each point's position ``(N, 2)`` (NaN where not found) and status.
+Found = tuple[np.ndarray, list[TrackStatus]]
+
+
+class Matcher(Protocol):
+    """How a :class:`Tracker` finds its points again at station ``s``, in each round of the module docstring;
+    every round gives what it finds there (:data:`Found`), which the tracker keeps."""
+
+    def reference_points(self, ref: int, spec: PointsSpec) -> tuple[np.ndarray, np.ndarray]:
+        """The points chosen in the reference image ``(N, 2)`` and their feature sizes ``(N,)``."""
+
+    def after_translation(self, s: int, sift: SiftMatcher, model: TranslationModel, ref_points: np.ndarray,
+                          ref_sizes: np.ndarray) -> Found:
+        """Round 1 after a pure translation: along the lines through the focus of expansion of ``model``."""
+
+    def after_rotation(self, s: int, sift: SiftMatcher, H: np.ndarray, gate: float, ref_points: np.ndarray,
+                       ref_sizes: np.ndarray) -> Found:
+        """Round 1 after a rotation: near the homography ``H`` of the SIFT matches, within ``gate`` pixels."""
+
+    def near_prediction(self, s: int, ref: int, prediction: RoughPrediction, gate: float) -> Found:
+        """Rounds 2-4: within ``gate`` pixels of the rough calibration's prediction."""
+
+    def rough_candidates(self) -> tuple[np.ndarray, ...]:
+        """Rough candidate positions per image, for overlays."""
+
+
 class CandidateMatcher:
     """Tracking with a point detector (circles, crosses): its candidates in every image, assigned to the
     points' predictions and refined."""
 
-    def __init__(self, detector, gray: list[np.ndarray], *, drop_static: bool = False):
+    def __init__(self, detector, gray: tuple[np.ndarray, ...], *, drop_static: bool = False):
         self.detector = detector
         self.gray = gray
         self.candidates = [detector.candidates(image) for image in gray]
@@ -213,7 +334,6 @@ class CandidateMatcher:
             self.candidates = drop_static_candidates(self.candidates)
 
     def reference_points(self, ref: int, spec: PointsSpec) -> tuple[np.ndarray, np.ndarray]:
-        """The points chosen in the reference image ``(N, 2)`` and their feature sizes ``(N,)``."""
         detector, image, candidates = self.detector, self.gray[ref], self.candidates[ref]
         if len(candidates.xy) == 0:
             raise InputError(f"the reference image has no {detector.name} feature")
@@ -240,27 +360,29 @@ class CandidateMatcher:
         nearest = [int(np.argmin(np.linalg.norm(candidates.xy - p, axis=1))) for p in points]
         return points, candidates.size[nearest]
 
-    def _keep(self, tracker: Tracker, s: int, index: np.ndarray, states: list[TrackStatus]) -> None:
-        tracker.observed[s] = np.nan
+    def _refined(self, s: int, index: np.ndarray, states: list[TrackStatus]) -> Found:
+        """The candidates ``index (N,)`` of station ``s`` (-1 for none) refined; one that does not refine is lost."""
+        positions = np.full((len(index), 2), np.nan)
         chosen = index >= 0
         if chosen.any():
             candidates = self.candidates[s]
-            tracker.observed[s, chosen] = self.detector.refine(self.gray[s], candidates.xy[index[chosen]],
-                                                               candidates.size[index[chosen]])
-        tracker.status[s] = [state if np.all(np.isfinite(tracker.observed[s, k])) or state != TrackStatus.OK
-                             else TrackStatus.LOST for k, state in enumerate(states)]
+            positions[chosen] = self.detector.refine(self.gray[s], candidates.xy[index[chosen]],
+                                                     candidates.size[index[chosen]])
+        return positions, [state if np.all(np.isfinite(positions[k])) or state != TrackStatus.OK
+                           else TrackStatus.LOST for k, state in enumerate(states)]
 
-    def after_translation(self, tracker: Tracker, s: int, matcher: SiftMatcher, model) -> None:
-        self._keep(tracker, s, *match_translation(matcher, model, self.gray[s], tracker.ref_points, tracker.ref_sizes,
-                                                  self.candidates[s].xy))
+    def after_translation(self, s: int, sift: SiftMatcher, model: TranslationModel, ref_points: np.ndarray,
+                          ref_sizes: np.ndarray) -> Found:
+        return self._refined(s, *match_translation(sift, model, self.gray[s], ref_points, ref_sizes,
+                                                   self.candidates[s].xy))
 
-    def after_rotation(self, tracker: Tracker, s: int, matcher: SiftMatcher, H: np.ndarray, gate: float) -> None:
-        self._keep(tracker, s, *match_rotation(matcher, H, self.gray[s], tracker.ref_points, tracker.ref_sizes,
-                                               self.candidates[s].xy, gate))
+    def after_rotation(self, s: int, sift: SiftMatcher, H: np.ndarray, gate: float, ref_points: np.ndarray,
+                       ref_sizes: np.ndarray) -> Found:
+        return self._refined(s, *match_rotation(sift, H, self.gray[s], ref_points, ref_sizes,
+                                                self.candidates[s].xy, gate))
 
-    def near_prediction(self, tracker: Tracker, s: int, rough: Calibration, predicted: np.ndarray,
-                        gate: float) -> None:
-        self._keep(tracker, s, *assign(self.candidates[s].xy, predicted, gate))
+    def near_prediction(self, s: int, ref: int, prediction: RoughPrediction, gate: float) -> Found:
+        return self._refined(s, *assign(self.candidates[s].xy, prediction.pixels[s], gate))
 
     def rough_candidates(self) -> tuple[np.ndarray, ...]:
         return tuple(c.xy for c in self.candidates)
@@ -272,7 +394,7 @@ class TemplateMatcher:
 
     name = "template"
 
-    def __init__(self, gray: list[np.ndarray]):
+    def __init__(self, gray: tuple[np.ndarray, ...]):
         self.gray = gray
         self.patches: list[np.ndarray] = []
 
@@ -292,36 +414,41 @@ class TemplateMatcher:
         self.patches = [extract_patch(image, p, TEMPLATE_HALF) for p in points]
         return points, np.full(len(points), TEMPLATE_HALF / 3)
 
-    def _match(self, tracker: Tracker, s: int, centres, affines, search, lines=None, band: float = 0.0) -> None:
-        for k in range(tracker.n_points):
+    def _match(self, s: int, centres, affines, search, lines=None, band: float = 0.0) -> Found:
+        """Each patch ``k`` searched for at station ``s`` within ``search[k]`` pixels of ``centres[k]`` (warped by
+        ``affines[k]``, along ``lines[k]`` within ``band`` if given); unmatched where there is no centre."""
+        positions = np.full((len(centres), 2), np.nan)
+        statuses = [TrackStatus.UNMATCHED] * len(centres)
+        for k in range(len(centres)):
             if not np.all(np.isfinite(centres[k])):
-                tracker.observed[s, k], tracker.status[s][k] = np.nan, TrackStatus.UNMATCHED
                 continue
             # A window beyond the image finds nothing more; unbounded, a poor rough calibration's gate made
             # windows of gigabytes.
             window = int(np.ceil(min(search[k], max(self.gray[s].shape))))
-            position, _, state = match_template(self.gray[s], self.patches[k], centres[k], affines[k], window,
-                                                None if lines is None else lines[k], band)
-            tracker.observed[s, k] = position if position is not None else np.nan
-            tracker.status[s][k] = state
+            position, _, statuses[k] = match_template(self.gray[s], self.patches[k], centres[k], affines[k], window,
+                                                      None if lines is None else lines[k], band)
+            if position is not None:
+                positions[k] = position
+        return positions, statuses
 
-    def after_translation(self, tracker: Tracker, s: int, matcher: SiftMatcher, model) -> None:
-        ends = [model.segment(p) for p in tracker.ref_points]
+    def after_translation(self, s: int, sift: SiftMatcher, model: TranslationModel, ref_points: np.ndarray,
+                          ref_sizes: np.ndarray) -> Found:
+        ends = [model.segment(p) for p in ref_points]
         centres = np.array([(a + b) / 2 for a, b, _ in ends])
         search = [np.linalg.norm(b - a) / 2 + 2 * model.threshold for a, b, _ in ends]
-        self._match(tracker, s, centres, [None] * tracker.n_points, search, [line for *_, line in ends],
-                    2 * model.threshold)
+        return self._match(s, centres, [None] * len(ref_points), search, [line for *_, line in ends],
+                           2 * model.threshold)
 
-    def after_rotation(self, tracker: Tracker, s: int, matcher: SiftMatcher, H: np.ndarray, gate: float) -> None:
-        self._match(tracker, s, apply_homography(H, tracker.ref_points),
-                    [homography_affine(H, p) for p in tracker.ref_points], [gate] * tracker.n_points)
+    def after_rotation(self, s: int, sift: SiftMatcher, H: np.ndarray, gate: float, ref_points: np.ndarray,
+                       ref_sizes: np.ndarray) -> Found:
+        return self._match(s, apply_homography(H, ref_points), [homography_affine(H, p) for p in ref_points],
+                           [gate] * len(ref_points))
 
-    def near_prediction(self, tracker: Tracker, s: int, rough: Calibration, predicted: np.ndarray,
-                        gate: float) -> None:
-        poses, ref = tracker.poses, tracker.ref
-        affines = [calibration_affine(rough, p, poses[ref], poses[s]) if np.all(np.isfinite(p)) else None
-                   for p in rough.points_base]
-        self._match(tracker, s, predicted, affines, [gate] * tracker.n_points)
+    def near_prediction(self, s: int, ref: int, prediction: RoughPrediction, gate: float) -> Found:
+        rough, T_scene_mount = prediction.calibration, prediction.T_scene_mount
+        affines = [calibration_affine(rough, p, T_scene_mount[ref], T_scene_mount[s]) if np.all(np.isfinite(p))
+                   else None for p in rough.points_scene]
+        return self._match(s, prediction.pixels[s], affines, [gate] * len(affines))
 
     def rough_candidates(self) -> tuple[np.ndarray, ...]:
         return tuple(np.zeros((0, 2)) for _ in self.gray)
@@ -332,77 +459,69 @@ class Tracker:
 
     Parameters
     ----------
-    matcher : CandidateMatcher or TemplateMatcher
-    gray : list of numpy.ndarray
-        The images, in station order.
-    poses : numpy.ndarray, shape (S, 4, 4)
-        ``T_base_flange`` of each image.
-    ref : int
-        The reference image.
-    kinds : list of MotionKind
-        Each image's motion from the reference.
+    inputs : TrackingInput
+    matcher : Matcher
+        A :class:`CandidateMatcher` or :class:`TemplateMatcher` over ``inputs.gray``.
     spec : PointsSpec
-    names, images : list
-        Station names and image files (for the rough calibrations' sessions and the notes).
-    length_unit : str
-    pixel_noise_px : float
-    prior : Prior, optional
-        Start of the rough calibrations when the session has no pure translations.
+        ``auto`` or pixel ``seeds`` in the reference image.
     """
 
-    def __init__(self, matcher, gray, poses, ref, kinds, spec, names, images, length_unit, pixel_noise_px,
-                 prior=None):
-        self.matcher, self.gray, self.poses, self.ref, self.kinds = matcher, gray, poses, ref, kinds
-        self.spec, self.names, self.images = spec, names, images
-        self.length_unit, self.pixel_noise_px, self.prior = length_unit, pixel_noise_px, prior
-        self.size = gray[0].shape[::-1]
-        self.ref_points, self.ref_sizes = matcher.reference_points(ref, spec)
+    def __init__(self, inputs: TrackingInput, matcher: Matcher, spec: PointsSpec):
+        self.inputs, self.matcher, self.spec = inputs, matcher, spec
+        self.ref = inputs.ref
+        # the motions of the camera's mount in the points' frame, as MotionPlan.of classifies a session's
+        self.kinds = [m.kind for m in classify_poses(inputs.T_scene_mount, self.ref, inputs.length_unit)]
+        self.ref_points, self.ref_sizes = matcher.reference_points(self.ref, spec)
         self.n_points = len(self.ref_points)
-        S = len(gray)
+        S = len(inputs.gray)
         self.observed = np.full((S, self.n_points, 2), np.nan)
-        self.observed[ref] = self.ref_points
+        self.observed[self.ref] = self.ref_points
         self.status = [[TrackStatus.UNMATCHED] * self.n_points for _ in range(S)]
-        self.status[ref] = [TrackStatus.REFERENCE] * self.n_points
+        self.status[self.ref] = [TrackStatus.REFERENCE] * self.n_points
         self.predicted = None
         self.notes: list[str] = []
 
+    def _keep(self, s: int, found: Found) -> None:
+        self.observed[s], self.status[s] = found
+
     def by_motion_type(self) -> None:
         """Round 1: what each image's motion type allows, before any calibration."""
-        matcher = SiftMatcher(self.gray[self.ref])
+        gray, images = self.inputs.gray, self.inputs.images
+        sift = SiftMatcher(gray[self.ref])
         rng = np.random.default_rng(0)
         for s, kind in enumerate(self.kinds):
             if kind == MotionKind.TRANSLATION:
-                model = translation_model(matcher, self.gray[s], rng)
+                model = translation_model(sift, gray[s], rng)
                 if model is None:
-                    self.notes.append(f"image {self.images[s].name}: too few SIFT matches consistent with a "
-                                      "translation")
+                    self.notes.append(f"image {images[s].name}: too few SIFT matches consistent with a translation")
                 else:
-                    self.matcher.after_translation(self, s, matcher, model)
+                    self._keep(s, self.matcher.after_translation(s, sift, model, self.ref_points, self.ref_sizes))
             elif kind in (MotionKind.ROTATION, MotionKind.GENERAL):
-                H = rotation_homography(matcher, self.gray[s])
-                gate = (0.03 if kind == MotionKind.ROTATION else 0.06) * max(self.size)
+                H = rotation_homography(sift, gray[s])
+                gate = (0.03 if kind == MotionKind.ROTATION else 0.06) * max(self.inputs.size)
                 if H is None:
-                    self.notes.append(f"image {self.images[s].name}: too few SIFT matches consistent with a "
-                                      "homography")
+                    self.notes.append(f"image {images[s].name}: too few SIFT matches consistent with a homography")
                 else:
-                    self.matcher.after_rotation(self, s, matcher, H, gate)
+                    self._keep(s, self.matcher.after_rotation(s, sift, H, gate, self.ref_points, self.ref_sizes))
 
     def through_rough_calibrations(self) -> None:
         """Rounds 2-4: every image, each point predicted through a rough calibration of what is matched."""
         point_names = [str(k) for k in range(self.n_points)]
+        T_scene_mount = self.inputs.T_scene_mount
         for _ in range(CALIBRATION_ROUNDS):
-            session = build_session(self.observed, self.poses, self.names, self.images, self.ref, self.length_unit,
-                                    self.size, point_names, Path("."))
+            session = self.inputs.session(self.observed, point_names)
             try:
-                rough, self.predicted = rough_prediction(session, self.poses, self.pixel_noise_px, self.prior)
+                prediction = rough_prediction(session, T_scene_mount, self.inputs.pixel_noise_px, self.inputs.prior)
             except SelfcalError as error:
                 self.notes.append(f"the correspondences could not be checked with a rough calibration ({error}); "
                                   "the image-to-image matches are kept")
                 break
-            gate = max(5.0, 8.0 * (rough.residuals.rms_px if rough.residuals else 1.0))
-            for s in range(len(self.gray)):
+            self.predicted = prediction.pixels
+            residuals = prediction.calibration.residuals
+            gate = max(5.0, 8.0 * (residuals.rms_px if residuals else 1.0))
+            for s in range(len(self.observed)):
                 if s != self.ref:
-                    self.matcher.near_prediction(self, s, rough, self.predicted[s], gate)
+                    self._keep(s, self.matcher.near_prediction(s, self.ref, prediction, gate))
 
     def keep_best(self, count: int) -> None:
         """Of the tentative points, keep ``count``: those tracked at the most stations, then the best spread."""
@@ -425,9 +544,9 @@ class Tracker:
             self.keep_best(self.spec.count)
         point_names = tuple(str(k) for k in range(self.n_points))
         notes = list(self.notes)
-        for s in range(len(self.gray)):
+        for s, image in enumerate(self.inputs.images):
             for k in range(self.n_points):
                 if self.status[s][k].is_failure:
-                    notes.append(f"image {self.images[s].name}, point {point_names[k]}: {self.status[s][k]}")
+                    notes.append(f"image {image.name}, point {point_names[k]}: {self.status[s][k]}")
         return Tracks(self.observed, point_names, tuple(notes), self.matcher.rough_candidates(), self.predicted,
                       tuple(tuple(row) for row in self.status))
