@@ -3,8 +3,9 @@
 Each case writes its inputs with ``selfcal simulate`` (or reads ``../shared/data``), runs the command and
 returns what it printed or wrote, as plain JSON values; :mod:`digest` reduces that to what is pinned.
 ``python tests/regression/cases.py`` rewrites ``golden.json`` (the digests, and the versions of the libraries
-that wrote them) from the code as it stands: do that only when a change of results is intended, and say so
-in the commit.
+that wrote them) from the code as it stands, the cases that depend on OpenCV for the OpenCV it runs on (run it
+once per OpenCV version pinned, the newest and the oldest supported): do that only when a change of results is
+intended, or to pin another OpenCV version, and say so in the commit.
 """
 
 from __future__ import annotations
@@ -202,15 +203,36 @@ def environment() -> dict:
     return versions
 
 
-def golden(results: dict) -> dict:
-    """The content of ``golden.json``: the environment and every case's digest."""
+#: Cases whose numbers depend on OpenCV's own arithmetic (its detectors, its renderer's warps, its board
+#: pipeline): pinned per OpenCV version (major.minor), the others once for every numpy, scipy and BLAS.
+OPENCV_PREFIXES = ("extract-", "kuka3-", "visp-", "experiment-vs-opencv")
+
+
+def opencv_version() -> str | None:
+    """OpenCV's ``major.minor``, or None without OpenCV."""
+    try:
+        import cv2
+    except ImportError:
+        return None
+    return ".".join(cv2.__version__.split(".")[:2])
+
+
+def golden(results: dict, previous: dict | None = None) -> dict:
+    """The content of ``golden.json``: the environment and the digest of every case, those that depend on
+    OpenCV under this OpenCV's version (the other versions' kept from ``previous``)."""
     from digest import digest
 
-    return {"environment": environment(), "cases": {name: digest(name, record) for name, record in results.items()}}
+    digests = {name: digest(name, record) for name, record in results.items()}
+    by_opencv = dict((previous or {}).get("opencv", {}))
+    by_opencv[opencv_version()] = {"environment": environment(),
+                                   "cases": {n: d for n, d in digests.items() if n.startswith(OPENCV_PREFIXES)}}
+    return {"environment": environment(), "cases": {n: d for n, d in digests.items() if not n.startswith(OPENCV_PREFIXES)},
+            "opencv": by_opencv}
 
 
 if __name__ == "__main__":
     if not DATA_DIR.is_dir():
         sys.exit(f"the golden file needs ../shared/data ({DATA_DIR})")
-    GOLDEN.write_text(json.dumps(golden(compute()), indent=1, sort_keys=True) + "\n")
-    print(f"wrote {GOLDEN}")
+    previous = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else None
+    GOLDEN.write_text(json.dumps(golden(compute(), previous), indent=1, sort_keys=True) + "\n")
+    print(f"wrote {GOLDEN} (OpenCV {opencv_version()})")

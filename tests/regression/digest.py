@@ -39,6 +39,13 @@ LOOSE_SIGMAS, LOOSE_RELATIVE = 5e-2, 1e-3
 #: Pixel positions of an extraction agree within this (pixels).
 PIXELS = 1e-4
 LOOSE_PIXELS = 1e-2
+#: Cases on rendered images. The renderer's float32 arithmetic rounds a gray level the other way at about
+#: 0.007 % of the pixels on another numpy build (measured: numpy 1.26 against 2.4, the same OpenCV), which
+#: moves a circle's centre by up to 0.12 px and the calibration by up to 0.8 of its standard errors: a new
+#: draw of the image noise, in effect. These pin the tracking (every point found where it was, the same nulls)
+#: and the calibration to the measurement's own uncertainty.
+RENDERED_CASES = {"extract-circles", "extract-template"}
+RENDERED_SIGMAS, RENDERED_RELATIVE, RENDERED_PIXELS = 2.0, 5e-2, 0.25
 
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)(e[-+]?\d+)?")
 
@@ -106,10 +113,13 @@ class Tolerance:
     """How closely case ``name`` is pinned."""
 
     def __init__(self, name: str, scale: float = 1.0):
-        loose = name in LOOSE_CASES
-        self.sigmas = scale * (LOOSE_SIGMAS if loose else SIGMAS)
-        self.relative = scale * (LOOSE_RELATIVE if loose else RELATIVE)
-        self.pixels = scale * (LOOSE_PIXELS if loose else PIXELS)
+        if name in RENDERED_CASES:
+            sigmas, relative, pixels = RENDERED_SIGMAS, RENDERED_RELATIVE, RENDERED_PIXELS
+        elif name in LOOSE_CASES:
+            sigmas, relative, pixels = LOOSE_SIGMAS, LOOSE_RELATIVE, LOOSE_PIXELS
+        else:
+            sigmas, relative, pixels = SIGMAS, RELATIVE, PIXELS
+        self.sigmas, self.relative, self.pixels = scale * sigmas, scale * relative, scale * pixels
 
     def close(self, expected: float, actual: float, absolute: float = 0.0) -> bool:
         if math.isnan(expected) and math.isnan(actual):

@@ -13,12 +13,15 @@ import json
 
 import pytest
 
-from cases import DATA_DIR, GOLDEN, compute
+from cases import DATA_DIR, GOLDEN, compute, opencv_version
 from digest import Tolerance, differences, digest, masked
 from helpers import HAS_CV2
 
 GOLDEN_FILE = json.loads(GOLDEN.read_text())
 GOLDEN_CASES = GOLDEN_FILE["cases"]
+#: The cases that depend on OpenCV, by the OpenCV version that wrote them.
+OPENCV_GOLDEN = GOLDEN_FILE["opencv"]
+OPENCV_CASES = sorted({name for block in OPENCV_GOLDEN.values() for name in block["cases"]})
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +31,21 @@ def results():
 
 @pytest.mark.parametrize("case", sorted(GOLDEN_CASES))
 def test_results_are_unchanged(results, case):
-    if case not in results:
-        pytest.skip(f"case {case} needs OpenCV and ../shared/data ({DATA_DIR})")
     found = differences(case, GOLDEN_CASES[case], digest(case, results[case]))
     assert found == [], f"written by {GOLDEN_FILE['environment']}"
+
+
+@pytest.mark.parametrize("case", OPENCV_CASES)
+def test_results_that_depend_on_opencv_are_unchanged(results, case):
+    if case not in results:
+        pytest.skip(f"case {case} needs OpenCV and ../shared/data ({DATA_DIR})")
+    version = opencv_version()
+    if version not in OPENCV_GOLDEN:
+        pytest.skip(f"case {case} depends on OpenCV's detectors and renderer, pinned for OpenCV "
+                    f"{', '.join(sorted(OPENCV_GOLDEN))}, not {version}: python tests/regression/cases.py pins it")
+    block = OPENCV_GOLDEN[version]
+    found = differences(case, block["cases"][case], digest(case, results[case]))
+    assert found == [], f"written by {block['environment']}"
 
 
 def test_the_comparison_sees_a_change():
