@@ -1,13 +1,15 @@
-"""What the automatic settings of ``refined`` cost: the default (lens model and noise from the data) against
-one solve with the right model and noise given.
+"""What the automatic settings of ``refined`` and its cross-validation cost: the default (lens model and noise
+chosen by held-out prediction) against one solve with the right model and noise given, each with and without
+the cross-validation (``--no-validate``).
 
     python benchmarks/auto_settings.py [--repeat 5] [--session FILE]
 
 A simulated 30-station, 20-point session (4 pure translations, 2 pure rotations, 24 general motions; a
 k1k2 lens; 0.3 px image noise, 0.3 mm / 0.03 deg robot noise), or a session file. Rows: ``refined`` with
 ``--distortion k1k2 --robot-noise 0.3,0.03 --pixel-noise 0.3`` (the right flags, one solve), the lens chosen
-with the noise given, the noise estimated with the lens given, and both automatic (the default). Medians
-over ``--repeat`` runs of ``calibrate`` (verdict and diagnostics included), in one process.
+with the noise given, the noise estimated with the lens given, and both automatic (the default), each
+cross-validated in 5 folds (the default) and not (``folds=None``: the automatic settings then chosen
+in-sample). Medians over ``--repeat`` runs of ``calibrate`` (verdict and diagnostics included), in one process.
 """
 
 from __future__ import annotations
@@ -47,21 +49,21 @@ def main():
     print(f"machine: {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, "
           f"numpy {np.__version__}; {len(session.stations)} stations, {session.n_points} points")
     print()
-    print("| refined | median s | x one solve | lens | noise estimated (px, mm, deg) |")
-    print("|---|---|---|---|---|")
+    print("| refined | cross-validated | median s | x one solve | lens | robot noise | held-out px |")
+    print("|---|---|---|---|---|---|---|")
     base = None
     for name, options in ROWS.items():
-        times = []
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            calibration = calibrate(session, "refined", **options)
-            times.append(time.perf_counter() - start)
-        seconds = float(np.median(times))
-        base = base or seconds
-        estimates = calibration.fit.noise
-        noise = "-" if estimates is None else ", ".join(
-            f"{getattr(estimates, k):.3g}" for k in ("pixel_px", "position_mm", "rotation_deg"))
-        print(f"| {name} | {seconds:.3f} | {seconds / base:.1f} | {calibration.distortion.model} | {noise} |")
+        for folds in (None, 5):
+            times = []
+            for _ in range(args.repeat):
+                start = time.perf_counter()
+                calibration = calibrate(session, "refined", folds=folds, **options)
+                times.append(time.perf_counter() - start)
+            seconds = float(np.median(times))
+            base = base or seconds
+            predicted = "-" if calibration.prediction is None else f"{calibration.prediction.rms_px:.3g}"
+            print(f"| {name} | {'no' if folds is None else 'yes'} | {seconds:.3f} | {seconds / base:.1f} | "
+                  f"{calibration.distortion.model} | {calibration.fit.robot_noise or 'exact'} | {predicted} |")
 
 
 if __name__ == "__main__":

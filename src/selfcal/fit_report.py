@@ -7,7 +7,7 @@ generated from its fields by :mod:`selfcal.records`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from selfcal._compat import StrEnum
 from selfcal.camera import DistortionModel
@@ -146,6 +146,83 @@ class Outlier:
 
 
 @dataclass(frozen=True)
+class Prediction:
+    """How well a calibration predicts stations it was not fitted on: cross-validation by station
+    (:mod:`selfcal.solvers.refined.crossval`). Each fold calibrates on the other stations, locates the points
+    from them alone and predicts every held-out observation from its recorded pose (no pose correction exists
+    for a new pose).
+
+    Attributes
+    ----------
+    rms_px : float
+        RMS of the held-out image residuals (one coordinate): the expected error at a new pose.
+    rms_px_std : float
+        Its standard error (the stations as the sampling units).
+    distance_mm : float
+        RMS distance of each point, as the other stations locate it, from the ray of its held-out observation: how
+        far off a point located at a new pose would be, in millimetres.
+    per_station, per_point : dict of str to float
+        The held-out RMS by station and by point (px).
+    folds : int
+    predicted, unpredicted : int
+        Held-out observations predicted, and those of points the other stations could not place.
+    """
+
+    rms_px: float
+    rms_px_std: float
+    distance_mm: float
+    per_station: dict[str, float]
+    per_point: dict[str, float]
+    folds: int
+    predicted: int
+    unpredicted: int = 0
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One setting the automatic choice tried: a lens model and a robot noise (None: exact poses).
+
+    Attributes
+    ----------
+    distortion : DistortionModel
+    robot_noise : RobotNoise or None
+    estimated : bool
+        Whether the robot noise is the estimate from the data (:class:`NoiseEstimate`).
+    rms_px, rms_px_std : float
+        Its cross-validated prediction error and standard error.
+    """
+
+    distortion: DistortionModel
+    robot_noise: RobotNoise | None
+    estimated: bool
+    rms_px: float
+    rms_px_std: float
+
+    def describe(self) -> str:
+        robot = "exact poses" if self.robot_noise is None else (
+            f"robot noise {'estimated ' if self.estimated else ''}{self.robot_noise}")
+        return f"{self.distortion} with {robot}"
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The settings chosen by held-out prediction: of the candidates whose cross-validated error is within one
+    standard error of the best's, the one of the fewest lens coefficients, and of those the robot noise estimated
+    from the data (when the data determine it), else the one that predicts best.
+
+    Attributes
+    ----------
+    candidates : tuple of Candidate
+        Every candidate tried, in the order of preference.
+    chosen : int
+        The index of the chosen one.
+    """
+
+    candidates: tuple[Candidate, ...]
+    chosen: int
+
+
+@dataclass(frozen=True)
 class FitReport:
     """Facts about a refinement (method ``refined``).
 
@@ -184,6 +261,8 @@ class FitReport:
         With the linear loss: the observations of this fit that fail the outlier test, worst first.
     outliers : tuple of Outlier
         The observations left out before this fit (:mod:`selfcal.solvers.refined.screening`).
+    choice : Choice or None
+        With automatic settings: every candidate's prediction and the one chosen.
     """
 
     converged: bool
@@ -203,17 +282,25 @@ class FitReport:
     structure: ResidualStructure | None = None
     robust_noise_px: float = float("nan")
     suspects: tuple[Outlier, ...] = ()
-    outliers: tuple[Outlier, ...] = field(default=())
+    outliers: tuple[Outlier, ...] = ()
+    choice: Choice | None = None
 
     def automatic_settings(self) -> tuple[str, ...]:
         """One line for each setting chosen from the data, saying what was chosen and why."""
         lines = []
+        if self.choice is not None:
+            chosen = self.choice.candidates[self.choice.chosen]
+            tried = "; ".join(f"{c.describe()} {c.rms_px:.3g} +- {c.rms_px_std:.2g} px" for c in self.choice.candidates)
+            lines.append(f"settings chosen by held-out prediction (cross-validation by station): {chosen.describe()}: of "
+                         "those within one standard error of the best, the fewest lens coefficients, then the noise "
+                         f"the data determine, else the best prediction ({tried})")
         if self.lens is not None:
             scores = ", ".join(f"{model} {score:.6g}" for model, score in self.lens.scores.items())
             undetermined = (f"; not determined by the data: {', '.join(map(str, self.lens.undetermined))}"
                             if self.lens.undetermined else "")
-            lines.append(f"distortion model {self.distortion}, chosen automatically: the lowest information "
-                         f"criterion of the models the data determine ({scores}{undetermined})")
+            lines.append(f"lens models screened by an information criterion ({scores}{undetermined})" if self.choice
+                         else f"distortion model {self.distortion}, chosen automatically: the lowest information "
+                              f"criterion of the models the data determine ({scores}{undetermined})")
         if self.noise is not None:
             estimates, parts = self.noise, []
             for label, key, group in (("image px", "pixel_px", "pixel"), ("flange position mm", "position_mm", "position"),

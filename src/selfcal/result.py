@@ -15,7 +15,7 @@ import numpy as np
 
 from selfcal.camera import Distortion, Intrinsics
 from selfcal.errors import parse_choice
-from selfcal.fit_report import FitReport, Outlier, ResidualStructure
+from selfcal.fit_report import FitReport, Outlier, Prediction, ResidualStructure
 from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.plain import array, finite, matrix_to_list, number
 from selfcal.records import from_plain, to_plain
@@ -60,6 +60,7 @@ class WarningKind(StrEnum):
     NOISE_NOT_ESTIMATED = "noise-not-estimated"  # robot_noise="auto" could not separate a noise group
     PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
     OUTLIER = "outlier"  # an observation that fails the outlier test (left out, or left over)
+    STRUCTURE = "residual-structure"  # structure in the residuals that modelling it predicted no better
     UNKNOWN = "unknown"  # read from a result file of selfcal 0.1, which wrote no warning kinds
 
 
@@ -213,6 +214,9 @@ class Calibration:
         The session's point labels, in the order of ``points_scene``.
     session_source : str or None
         The file of the session, when it came from one.
+    prediction : Prediction or None
+        The expected error at a new pose: the cross-validated prediction of held-out stations (None where the
+        session has too few stations to tell).
     setup : Setup
         ``eye-in-hand`` or ``eye-to-hand`` (the camera fixed in the cell, the points on the gripper).
     """
@@ -235,6 +239,7 @@ class Calibration:
     image_size: tuple[int, int] | None = None
     point_names: tuple[str, ...] = ()
     session_source: str | None = None
+    prediction: Prediction | None = None
     setup: Setup = Setup.EYE_IN_HAND
 
     @property
@@ -329,6 +334,7 @@ class Calibration:
             "std_errors": None if uncertainty is None else uncertainty.std,
             "covariance": None if uncertainty is None else uncertainty.as_dict(),
             "residuals": to_plain(self.residuals),
+            "prediction": to_plain(self.prediction),
             "verdict": None if self.verdict is None else str(self.verdict),
             "verdict_reasons": list(self.verdict_reasons),
             "downweighted": to_plain(self.downweighted),
@@ -368,6 +374,7 @@ class Calibration:
                                             distortion.get("model", "none")),
             uncertainty=None if covariance is None else Uncertainty.from_dict(covariance),
             residuals=None if data.get("residuals") is None else from_plain(Residuals, data["residuals"], "residuals"),
+            prediction=None if data.get("prediction") is None else from_plain(Prediction, data["prediction"], "prediction"),
             downweighted=tuple(from_plain(Downweighted, d, "downweighted") for d in data.get("downweighted", ())),
             points_scene=points_scene, fit=FitReport.from_dict(data["fit"]) if data.get("fit") else None,
             verdict=None if data.get("verdict") is None else Verdict(data["verdict"]),

@@ -48,6 +48,26 @@ class Setup(StrEnum):
 
 
 @dataclass(frozen=True)
+class WrittenPoses:
+    """The flange poses as a session file wrote them, kept for naming a mistake in reading them
+    (:mod:`selfcal.solvers.judge.pose_mistakes`).
+
+    Attributes
+    ----------
+    convention : str
+        The file's ``pose_convention``.
+    angle_unit : str
+        The file's ``units.angle``.
+    values : numpy.ndarray, shape (S, n)
+        Every station's ``flange_pose`` numbers, in station order.
+    """
+
+    convention: str
+    angle_unit: str
+    values: np.ndarray
+
+
+@dataclass(frozen=True)
 class Station:
     """One robot stop.
 
@@ -95,6 +115,8 @@ class Session:
         The file the session was read from, for messages.
     setup : Setup
         Where the camera is mounted (eye-in-hand unless the file says ``setup: eye-to-hand``).
+    written : WrittenPoses or None
+        The poses as the file wrote them (None for a session made from arrays).
     """
 
     stations: tuple[Station, ...]
@@ -104,6 +126,7 @@ class Session:
     point_names: tuple[str, ...] = field(default=())
     source: str | None = None
     setup: Setup = Setup.EYE_IN_HAND
+    written: WrittenPoses | None = None
 
     def __post_init__(self):
         if not self.point_names:
@@ -144,7 +167,8 @@ class Session:
     def from_arrays(cls, T_base_flange: np.ndarray, points_px: np.ndarray, *, length_unit: str,
                     image_size: tuple[int, int], names: list[str] | None = None, reference: str | None = None,
                     point_names: tuple[str, ...] = (), images: list[str] | None = None,
-                    source: str | None = None, setup: Setup | str = Setup.EYE_IN_HAND) -> Session:
+                    source: str | None = None, setup: Setup | str = Setup.EYE_IN_HAND,
+                    written: WrittenPoses | None = None) -> Session:
         """A session from stacked poses and points.
 
         Parameters
@@ -166,6 +190,8 @@ class Session:
         source : str, optional
         setup : Setup or str
             ``eye-in-hand`` (default) or ``eye-to-hand``.
+        written : WrittenPoses, optional
+            The poses as a file wrote them.
 
         Raises
         ------
@@ -215,7 +241,8 @@ class Session:
         stations = tuple(Station(name, T_base_flange[i].copy(), points_px[i].copy(), images[i])
                          for i, name in enumerate(names))
         setup = Setup.parse(setup, f"{label}: setup")
-        return cls(stations, reference, length_unit, (int(size[0]), int(size[1])), point_names, source, setup)
+        return cls(stations, reference, length_unit, (int(size[0]), int(size[1])), point_names, source, setup,
+                   written)
 
     def label(self) -> str:
         """How messages name this session."""

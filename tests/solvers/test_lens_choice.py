@@ -79,4 +79,4 @@ def test_the_text_report_says_which_model_was_chosen(tmp_path):
     write_session(world.to_session(rng=np.random.default_rng(6), image_noise_px=0.2), tmp_path / "s.json")
     code, stdout, stderr = run_cli("solve", tmp_path / "s.json", "--pixel-noise", "0.2")
     assert code == 0, stderr
-    assert "distortion model k1, chosen automatically" in stdout
+    assert "settings chosen by held-out prediction (cross-validation by station): k1 with" in stdout

@@ -15,7 +15,7 @@ from selfcal.session import Setup, scene_mount_poses
 from selfcal.sim.paper import paper_world
 from selfcal.sim.world import random_world
 from selfcal.geometry import exp_so3, left_jacobian
-from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
+from selfcal.solvers.engine.model import Fixed, ModelSpec, Observations, ReprojectionModel
 from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 
 
@@ -24,22 +24,25 @@ from selfcal.solvers.engine.uncertainty import cramer_rao_bound
     ModelSpec(skew=True, distortion="k1"),
     ModelSpec(skew=True, distortion="k1k2p1p2", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01))),
     ModelSpec(distortion="k1", pixel_noise_px=0.3, robot_noise=(0.05, np.radians(0.01)), setup=Setup.EYE_TO_HAND),
-], ids=["plain", "skew-k1", "full-with-robot-noise", "eye-to-hand-with-robot-noise"])
+    ModelSpec(skew=True, distortion="k1k2", free_lens=False, robot_noise=(0.05, np.radians(0.01))),
+    ModelSpec(distortion="k1", free_lens=False, free_mount=False),
+], ids=["plain", "skew-k1", "full-with-robot-noise", "eye-to-hand-with-robot-noise", "lens-fixed", "lens-and-mount-fixed"])
 def test_analytic_jacobian_matches_finite_differences(spec):
     rng = np.random.default_rng(4)
     world = random_world(rng, n_points=5, n_general=3, depth_spread=0.3)
     session = world.to_session()
     observations = Observations.from_points(session.points_px, session.T_base_flange)
     R0 = world.T_flange_camera[:3, :3] @ exp_so3(np.array([0.03, -0.02, 0.05]))
-    model = ReprojectionModel(spec, observations, R0)
-    x = model.pack(world.K, Distortion.from_dict({"k1": -0.12, "k2": 0.03, "p1": 1e-3, "p2": -2e-3}),
-                   world.T_flange_camera,
+    lens = Distortion.from_dict({"k1": -0.12, "k2": 0.03, "p1": 1e-3, "p2": -2e-3})
+    model = ReprojectionModel(spec, observations, R0, Fixed(world.K, lens, world.T_flange_camera))
+    x = model.pack(world.K, lens, world.T_flange_camera,
                    world.points_base + rng.normal(0, 1, world.points_base.shape),
                    rng.normal(0, 0.003, (len(session.stations), 6)))
     analytic = model.jacobian(x)
     numeric = central_differences(model.residuals, x)
     scale = np.abs(numeric).max(axis=0) + 1e-9
     assert np.max(np.abs(analytic - numeric).max(axis=0) / scale) < 1e-5
+    assert model.n_calibration == len(spec.calibration_names)
 
 
 def test_left_jacobian():

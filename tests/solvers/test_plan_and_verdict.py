@@ -59,7 +59,7 @@ def test_nearly_coplanar_translations_are_warned_of():
 
 
 def test_small_motions_are_warned_of():
-    world = paper_with_translations([[1, 2, 1], [2, -1, 1], [-2, 1, 2]], scale=0.5)
+    world = paper_with_translations([[1, 2, 1], [2, -1, 1], [-2, 1, 2]], scale=3.0)  # mm: the flange moves (over 2 mm), the points barely
     calibration = calibrate(world.to_session(), "linear", pixel_noise_px=0.5)
     small = [w for w in calibration.warnings if "moves the points by at most" in w.message]
     assert {w.message.split()[1] for w in small} == {"t1", "t2", "t3"}

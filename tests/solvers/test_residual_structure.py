@@ -65,8 +65,9 @@ def test_the_json_and_the_text_name_each_automatic_setting(tmp_path):
     code, stdout, stderr = run_cli("solve", tmp_path / "s.json", "--json")
     assert code == 0, stderr
     settings = json.loads(stdout)["fit"]["automatic_settings"]
-    assert len(settings) == 2
-    assert settings[0].startswith("distortion model k1") and "information criterion" in settings[0]
-    assert settings[1].startswith("noise estimated from the data") and "flange position mm" in settings[1]
+    assert len(settings) == 3
+    assert settings[0].startswith("settings chosen by held-out prediction") and "k1 with" in settings[0]
+    assert settings[1].startswith("lens models screened by an information criterion")
+    assert settings[2].startswith("noise estimated from the data") and "flange position mm" in settings[2]
     code, text, _ = run_cli("solve", tmp_path / "s.json")
     assert all(line in text for line in settings)

@@ -15,8 +15,9 @@ from selfcal.cli.plan import plan
 from selfcal.cli.report import report
 from selfcal.cli.simulate import simulate
 from selfcal.cli.solve import solve
+from selfcal.cli.validate import validate
 
-for _command in (solve, export, report, plan, extract, simulate, demo, experiment):
+for _command in (solve, validate, export, report, plan, extract, simulate, demo, experiment):
     cli.add_command(_command)
 
 __all__ = ["cli", "main"]

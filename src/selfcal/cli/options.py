@@ -1,5 +1,6 @@
-"""Options that several commands share: station tolerances, robot noise, and the priors
-``--prior-intrinsics fu,fv,u0,v0`` and ``--prior-mount``.
+"""Options that several commands share: the calibration settings of ``solve`` and ``validate``
+(:func:`calibration_options`), station tolerances, robot noise, and the priors ``--prior-intrinsics fu,fv,u0,v0``
+and ``--prior-mount``.
 
 ``--prior-mount`` is either ``CONVENTION:v1,v2,...`` (a ``T_flange_camera`` written in any pose
 convention, in the session's units), or the path of a ``selfcal-result/1`` file whose
@@ -8,6 +9,7 @@ convention, in the session's units), or the path of a ``selfcal-result/1`` file 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -16,9 +18,10 @@ import numpy as np
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import parse_pose_convention, pose_to_transform
 from selfcal.io.structured import read_structured_file
+from selfcal.camera import DistortionModel
 from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Tolerances
-from selfcal.noise import RobotNoise
-from selfcal.solvers.options import PIXEL_NOISE_PX, Prior
+from selfcal.noise import Loss, RobotNoise
+from selfcal.solvers.options import FOLDS, PIXEL_NOISE_PX, Method, Options, Prior, RefineOptions
 from selfcal.units import LENGTH_UNITS_IN_MM
 
 
@@ -161,3 +164,93 @@ def pose_convention(ctx, param, value):
     except SelfcalError as error:
         raise click.BadParameter(str(error)) from None
     return value
+
+
+#: The options only method ``refined`` takes.
+REFINED_ONLY = ("skew", "distortion", "loss", "loss_scale", "robot_noise", "prior_intrinsics", "prior_mount")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The calibration settings a command was given (:func:`calibration_options`)."""
+
+    method: Method
+    skew: str
+    distortion: str
+    loss: str
+    loss_scale: float
+    pixel_noise: float
+    robot_noise: RobotNoise | str | None
+    prior_intrinsics: str | None
+    prior_mount: str | None
+    tolerances: Tolerances
+    folds: int | None
+
+    def options(self, length_unit: str) -> Options:
+        """The method's options for a session in ``length_unit`` (the prior mount's unit)."""
+        shared = dict(pixel_noise_px=self.pixel_noise, tolerances=self.tolerances, folds=self.folds)
+        if self.method != Method.REFINED:
+            return Options(**shared)
+        return RefineOptions(**shared, skew=self.skew == "free", distortion=self.distortion, loss=self.loss,
+                             loss_scale_px=self.loss_scale, robot_noise=self.robot_noise,
+                             prior=parse_prior(length_unit, self.prior_intrinsics, self.prior_mount))
+
+
+def calibration_options(command):
+    """The calibration settings (method, lens, noise, loss, priors, tolerances, folds), given to the command as
+    ``settings`` (:class:`Settings`); an option of ``refined`` given with another method is refused."""
+    def to_settings(function):
+        def wrapper(*args, method, skew, distortion, loss, loss_scale, pixel_noise, robot_noise, prior_intrinsics,
+                    prior_mount, tolerances, folds, no_validate, **kwargs):
+            _refuse_options_of_refined(click.get_current_context(), method)
+            settings = Settings(Method(method), skew, distortion, loss, loss_scale, pixel_noise, robot_noise,
+                                prior_intrinsics, prior_mount, tolerances, None if no_validate else folds)
+            return function(*args, settings=settings, **kwargs)
+        wrapper.__name__, wrapper.__doc__ = function.__name__, function.__doc__
+        return wrapper
+
+    command = to_settings(command)
+    for decorator in reversed([
+        click.option("--method", type=click.Choice([m.value for m in Method]), default=Method.REFINED.value,
+                     show_default=True, help="sun2017: the paper's linear method; linear: without its equal-depth "
+                                             "assumption; refined: maximum likelihood with standard errors."),
+        click.option("--skew", type=click.Choice(["zero", "free"]), default="zero", show_default=True,
+                     help="refined: fix the skew at 0 or estimate it."),
+        click.option("--distortion", type=click.Choice(["auto", *(m.value for m in DistortionModel)]), default="auto",
+                     show_default=True, help="refined: lens distortion coefficients to estimate (OpenCV's model); "
+                                             "auto: of the models the data determine, the one that predicts "
+                                             "held-out stations best."),
+        click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,
+                     help="refined: robust loss."),
+        click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True, metavar="PX",
+                     help="refined: scale of the robust loss in pixels."),
+        pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations."),
+        click.option("--robot-noise", callback=robot_noise, default="auto", show_default=True,
+                     metavar="MM,DEG|auto|none",
+                     help="refined: noise of the recorded flange poses (position mm, orientation deg, whatever the "
+                          "session's length unit), put into the weighting and the covariance; auto: exact poses or "
+                          "the noise estimated from the data, whichever predicts held-out stations better; none: the "
+                          "poses taken as exact."),
+        click.option("--folds", type=click.IntRange(2, 100), default=FOLDS, show_default=True,
+                     help="Folds of the cross-validation by station that predicts the error at a new pose (and "
+                          "chooses the automatic settings)."),
+        click.option("--no-validate", "no_validate", is_flag=True,
+                     help="Skip the cross-validation (faster): no expected error at a new pose, and the automatic "
+                          "settings chosen in-sample (information criterion, estimated noise)."),
+        prior_options,
+        tolerance_options,
+    ]):
+        command = decorator(command)
+    return command
+
+
+def _refuse_options_of_refined(ctx: click.Context, method: str) -> None:
+    """An option of ``refined`` given with another method is an error, not silently ignored."""
+    if method == Method.REFINED:
+        return
+    given = [name for name in REFINED_ONLY
+             if ctx.get_parameter_source(name) not in (None, click.core.ParameterSource.DEFAULT)]
+    if given:
+        flags = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise InputError(f"{flags}: only method refined takes {'it' if len(given) == 1 else 'them'}; drop "
+                         f"{'it' if len(given) == 1 else 'them'} or use --method refined")

@@ -9,46 +9,24 @@ from pathlib import Path
 
 import click
 
-from selfcal.camera import DistortionModel
 from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT, INTERNAL_ERROR_EXIT
-from selfcal.cli.options import (POSITIVE, parse_prior, pixel_noise_option, prior_options, robot_noise,
-                                 tolerance_options)
+from selfcal.cli.options import calibration_options
 from selfcal.cli.text import format_calibration
-from selfcal.errors import InputError, SelfcalError
+from selfcal.errors import SelfcalError
 from selfcal.io.result_file import result_to_dict
 from selfcal.io.session_file import load_session
 from selfcal.result import Verdict
-from selfcal.solvers import DEFAULT_METHOD, calibrate
-from selfcal.solvers.options import Loss, Method, Options, RefineOptions
+from selfcal.solvers import calibrate
 
 
 @click.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--method", type=click.Choice([m.value for m in Method]), default=DEFAULT_METHOD.value,
-              show_default=True, help="sun2017: the paper's linear method; linear: without its equal-depth "
-                                      "assumption; refined: maximum likelihood with standard errors.")
 @click.option("--json", "as_json", is_flag=True,
               help="Print one selfcal-result/1 JSON object per session, one per line.")
-@click.option("--skew", type=click.Choice(["zero", "free"]), default="zero", show_default=True,
-              help="refined: fix the skew at 0 or estimate it.")
-@click.option("--distortion", type=click.Choice(["auto", *(m.value for m in DistortionModel)]), default="auto", show_default=True,
-              help="refined: lens distortion coefficients to estimate (OpenCV's model); auto: the model the "
-                   "data determine, by an information criterion.")
-@click.option("--loss", type=click.Choice([loss.value for loss in Loss]), default="linear", show_default=True,
-              help="refined: robust loss.")
-@click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True,
-              metavar="PX", help="refined: scale of the robust loss in pixels.")
-@pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations.")
-@click.option("--robot-noise", callback=robot_noise, default="auto", show_default=True, metavar="MM,DEG|auto|none",
-              help="refined: noise of the recorded flange poses (position mm, orientation deg), put into the "
-                   "weighting and the covariance; auto: it and the image noise estimated from the data; none: "
-                   "the poses taken as exact.")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               metavar="DIR", help="Also write an HTML report (DIR/index.html; with several sessions DIR/<name>/).")
-@prior_options
-@tolerance_options
-def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_noise, robot_noise,
-          prior_intrinsics, prior_mount, tolerances, report_dir):
+@calibration_options
+def solve(sessions, as_json, report_dir, settings):
     """Calibrate from one or more session files (selfcal-session/1, JSON or YAML).
 
     Exit code 0 when every calibration is good or poor, 1 when one has the verdict failed, 2 on bad input.
@@ -60,18 +38,11 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
       selfcal solve a.yaml b.json --json --method linear
       selfcal solve cell.yaml --report cell-report
     """
-    _refuse_options_of_refined(click.get_current_context(), method)
     input_failed = verdict_failed = internal_failed = False
     for index, path in enumerate(sessions):
         try:
             session = load_session(path)
-            options = Options(pixel_noise_px=pixel_noise, tolerances=tolerances)
-            if method == Method.REFINED:
-                options = RefineOptions(pixel_noise_px=pixel_noise, tolerances=tolerances, skew=skew == "free",
-                                        distortion=distortion, loss=loss, loss_scale_px=loss_scale,
-                                        robot_noise=robot_noise,
-                                        prior=parse_prior(session.length_unit, prior_intrinsics, prior_mount))
-            calibration = calibrate(session, method, options)
+            calibration = calibrate(session, settings.method, settings.options(session.length_unit))
         except SelfcalError as error:
             message = str(error)
             if not message.startswith(str(path)):
@@ -106,19 +77,3 @@ def solve(sessions, method, as_json, skew, distortion, loss, loss_scale, pixel_n
         sys.exit(INPUT_ERROR_EXIT)
     if verdict_failed:
         sys.exit(FAILED_VERDICT_EXIT)
-
-
-#: The options only method ``refined`` takes.
-REFINED_ONLY = ("skew", "distortion", "loss", "loss_scale", "robot_noise", "prior_intrinsics", "prior_mount")
-
-
-def _refuse_options_of_refined(ctx: click.Context, method: str) -> None:
-    """An option of ``refined`` given with another method is an error, not silently ignored."""
-    if method == Method.REFINED:
-        return
-    given = [name for name in REFINED_ONLY
-             if ctx.get_parameter_source(name) not in (None, click.core.ParameterSource.DEFAULT)]
-    if given:
-        flags = ", ".join("--" + name.replace("_", "-") for name in given)
-        raise InputError(f"{flags}: only method refined takes {'it' if len(given) == 1 else 'them'}; drop "
-                         f"{'it' if len(given) == 1 else 'them'} or use --method refined")

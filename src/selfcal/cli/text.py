@@ -7,6 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from selfcal.camera import Intrinsics
 from selfcal.geometry import invert_transform, rotation_difference_deg, transform_to_pose
+from selfcal.fit_report import Prediction
 from selfcal.result import Calibration
 
 _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
@@ -83,6 +84,8 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
                   "  largest by station: " + ", ".join(f"{name} {value:.3g}" for name, value in worst),
                   "  by point: " + ", ".join(f"{name} {value:.3g}" for name, value in
                                              list(residuals.per_point.items())[:12])]
+    if calibration.prediction is not None:
+        lines.append(describe_prediction(calibration.prediction))
     if calibration.downweighted:
         lines.append(f"down-weighted by the robust loss: {len(calibration.downweighted)} observation(s)")
         lines += [f"  {d.station} point {d.point}: {d.residual_px:.3g} px, weight {d.weight:.2g}"
@@ -90,6 +93,24 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
     lines += ["", "warnings: " + ("none" if not calibration.warnings else "")]
     lines += [f"  - {w}" for w in calibration.warnings]
     return "\n".join(lines)
+
+
+def describe_prediction(prediction: Prediction) -> str:
+    """One line: the expected error at a new pose (the cross-validation by station)."""
+    return (f"expected error at a new pose: {prediction.rms_px:.3g} +- {prediction.rms_px_std:.2g} px RMS, a point located "
+            f"there {prediction.distance_mm:.3g} mm from where the other stations put it ({prediction.folds}-fold "
+            "cross-validation by station)")
+
+
+def format_prediction(prediction: Prediction) -> list[str]:
+    """The held-out prediction, whole: its RMS, the distance, and by station and by point."""
+    worst = sorted(prediction.per_station.items(), key=lambda item: -item[1])
+    return [describe_prediction(prediction),
+            f"  over {prediction.predicted} held-out observations"
+            + (f" ({prediction.unpredicted} of points the other stations could not place left out)"
+               if prediction.unpredicted else ""),
+            "  by station (px, worst first): " + ", ".join(f"{name} {value:.3g}" for name, value in worst),
+            "  by point (px): " + ", ".join(f"{name} {value:.3g}" for name, value in prediction.per_point.items())]
 
 
 def format_comparison(calibration: Calibration, *, K_true: np.ndarray, T_flange_camera_true: np.ndarray) -> str:

@@ -29,7 +29,7 @@ import numpy as np
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
-from selfcal.session import Session, Setup
+from selfcal.session import Session, Setup, WrittenPoses
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
 FORMAT = "selfcal-session/1"
@@ -100,7 +100,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
     if not isinstance(stations_data, list) or not stations_data:
         raise fail("field 'stations' must be a non-empty list of stations")
 
-    names, poses, points, images = [], [], [], []
+    names, poses, written, points, images = [], [], [], [], []
     for index, entry in enumerate(stations_data):
         where = f"station #{index + 1}"
         if not isinstance(entry, dict):
@@ -119,6 +119,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
             poses.append(pose_to_transform(entry["flange_pose"], convention, degrees=angle_unit == "deg"))
         except InputError as error:
             raise fail(f"{where}, field 'flange_pose': {error}") from None
+        written.append(np.asarray(entry["flange_pose"], dtype=float).ravel())
         points.append(_parse_points(entry.get("points"), lambda m: fail(f"{where}, field 'points': {m}")))
         if len(points[-1]) != len(points[0]):
             raise fail(f"{where}, field 'points': {len(points[-1])} points, but station {names[0]!r} "
@@ -136,7 +137,8 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
             raise fail(f"field 'point_names' must list {len(points[0])} labels, one per point")
     return Session.from_arrays(np.array(poses), np.array(points), length_unit=length_unit,
                                image_size=data.get("image_size"), names=names, reference=data.get("reference"),
-                               point_names=tuple(point_names or ()), images=images, source=source, setup=setup)
+                               point_names=tuple(point_names or ()), images=images, source=source, setup=setup,
+                               written=WrittenPoses(convention.name, angle_unit, np.array(written)))
 
 
 def _parse_points(value: object, fail) -> np.ndarray:

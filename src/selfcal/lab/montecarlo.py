@@ -127,7 +127,8 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
     for name, options in methods.items():
         method = Method.parse(name)
         if not isinstance(options, Options):
-            defaults = {"distortion": "none", "robot_noise": None} if method == Method.REFINED else {}
+            # the trials measure the estimates: no cross-validation unless asked for (folds)
+            defaults = {"distortion": "none", "robot_noise": None, "folds": None} if method == Method.REFINED else {}
             options = options_for(method, **{**defaults, **options})
         result = results[name] = TrialResults()
         if planned_roles and method in BATCHED:

@@ -107,6 +107,16 @@ def render_page(session: Session, calibration: Calibration, observations: Observ
     if calibration.warnings:
         parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li>[{_e(w.kind)}] {_e(w.message)}</li>"
                                                      for w in calibration.warnings) + "</ul>")
+    prediction = calibration.prediction
+    if prediction is not None:
+        parts.append("<h2>At a new pose</h2><p>What a calibration is for: predicting what the camera sees at poses it "
+                     f"was not calibrated on. A {prediction.folds}-fold cross-validation by station (each fold "
+                     "calibrates on the other stations, locates the points from them alone and predicts the held-out "
+                     f"stations from their recorded poses) puts the expected error at a new pose at "
+                     f'<b id="prediction">{prediction.rms_px:.3g} +- {prediction.rms_px_std:.2g} px</b> RMS; a point '
+                     f"located from a new pose lies {prediction.distance_mm:.3g} mm from where the other stations put "
+                     "it.</p>" + _table(["station", "held-out RMS (px)"],
+                                         [[name, _g(value, 3)] for name, value in prediction.per_station.items()]))
     parts.append("<h2>Parameters</h2>" + _parameters(calibration, unit))
     if fit and fit.automatic_settings():
         parts.append("<h2>Chosen automatically</h2><ul>" + "".join(f"<li>{_e(line)}</li>"

@@ -14,14 +14,16 @@ from threadpoolctl import threadpool_limits
 from selfcal.errors import DegenerateError, InputError
 
 from selfcal.motions import MotionPlan
-from selfcal.result import Calibration
+from selfcal.result import Calibration, CalibrationWarning, Verdict, WarningKind
 from selfcal.session import Session, Setup
 from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Method, Options, options_for
-from selfcal.solvers.judge.plan import plan_warnings
+from selfcal.solvers.judge.plan import check_motions, plan_warnings
+from selfcal.solvers.refined.crossval import cross_validate_method
 from selfcal.solvers.refined.pipeline import solve_refined
+from selfcal.solvers.refined.pose_mistakes import diagnose
 from selfcal.solvers.linear.sun2017 import solve_sun2017
-from selfcal.solvers.judge.verdict import evaluate_residuals, judge
+from selfcal.solvers.judge.verdict import evaluate_residuals, judge, structure_notes
 
 #: Every method by name, each ``(session, plan, options) -> Calibration``.
 METHODS = {Method.SUN2017: solve_sun2017, Method.LINEAR: solve_linear, Method.REFINED: solve_refined}
@@ -63,22 +65,40 @@ def calibrate(session: Session, method: Method | str = DEFAULT_METHOD, options: 
         options = options_for(method, **values)
     elif values:
         options = replace(options, **values)
-    plan = MotionPlan.of(session, options.tolerances)
+    check_motions(session, options.tolerances)
     # The systems solved are small (the points eliminated): a multi-threaded BLAS spends more time waking its
     # threads than working on them (a 186 x 186 Cholesky: 1.2 ms on two threads, 0.17 ms on one).
+    with threadpool_limits(1, user_api="blas"):
+        return _calibrate(session, method, options)
+
+
+def _calibrate(session: Session, method: Method, options: Options) -> Calibration:
+    plan = MotionPlan.of(session, options.tolerances)
     try:
-        with threadpool_limits(1, user_api="blas"):
-            calibration = METHODS[method](session, plan, options)
+        calibration = METHODS[method](session, plan, options)
     except DegenerateError as error:
-        if session.setup != Setup.EYE_TO_HAND:
+        message = str(error)
+        reading = diagnose(session, options.tolerances, refused=True) if method == Method.REFINED else None
+        if reading:  # a wrong reading of the poses is named, not only the refusal it leads to
+            message += f"; {reading}"
+        if session.setup == Setup.EYE_TO_HAND:
+            message += f" ({EYE_TO_HAND_TERMS})"
+        if message == str(error):
             raise
-        raise DegenerateError(f"{error} ({EYE_TO_HAND_TERMS})") from None
+        raise DegenerateError(message) from None
     calibration = replace(calibration, setup=session.setup)
+    if method != Method.REFINED and options.folds is not None:  # refined predicts within its own stages
+        calibration = replace(calibration, prediction=cross_validate_method(session, options, METHODS[method]))
     if calibration.residuals is None:
         residuals, points = evaluate_residuals(session, calibration)
         calibration = replace(calibration, residuals=residuals, points_scene=points)
     warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
+    warnings += [CalibrationWarning(WarningKind.STRUCTURE, note) for note in structure_notes(calibration, options.thresholds)]
     verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
+    if verdict == Verdict.FAILED:  # a wrong reading of the poses is named, not absorbed
+        reading = diagnose(session, options.tolerances)
+        if reading:
+            reasons.append(reading)
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
                    verdict_reasons=tuple(reasons), image_size=tuple(session.image_size),
                    point_names=tuple(session.point_names), session_source=session.source)

@@ -18,6 +18,9 @@ from selfcal.noise import AUTO, PIXEL_NOISE_PX, Loss, NoiseModel, RobotNoise
 from selfcal.result import Method
 from selfcal.solvers.judge.verdict import Thresholds
 
+#: Folds of the cross-validation by station (:mod:`selfcal.solvers.refined.crossval`); fewer with fewer stations.
+FOLDS = 5
+
 @dataclass(frozen=True)
 class Prior:
     """A starting point for refinement: intrinsics, hand-eye transform (session length unit; ``T_flange_camera``,
@@ -41,15 +44,22 @@ class Options:
         Station classification tolerances.
     thresholds : Thresholds
         When the verdict is ``poor`` or ``failed``.
+    folds : int or None
+        Folds of the cross-validation by station that predicts the error at a new pose (and, with automatic
+        settings, chooses them); None: no cross-validation (no prediction, automatic settings chosen in-sample).
     """
 
     pixel_noise_px: float = PIXEL_NOISE_PX
     tolerances: Tolerances = field(default_factory=Tolerances)
     thresholds: Thresholds = field(default_factory=Thresholds)
+    folds: int | None = FOLDS
 
     def __post_init__(self):
         if not 0 < self.pixel_noise_px < np.inf:
             raise InputError(f"the expected pixel noise must be positive and finite, got {self.pixel_noise_px}")
+        if self.folds is not None and (isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer))
+                                       or self.folds < 2):
+            raise InputError(f"folds must be a whole number of at least 2 (or None: no cross-validation), got {self.folds!r}")
 
 
 #: ``RefineOptions.distortion`` value: choose the lens model from the data.
@@ -94,7 +104,8 @@ class RefineOptions(Options):
         """``options`` itself, or the refined defaults with the shared fields of plain :class:`Options`."""
         if isinstance(options, cls):
             return options
-        return cls(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances, thresholds=options.thresholds)
+        return cls(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances, thresholds=options.thresholds,
+                   folds=options.folds)
 
     def __post_init__(self):
         super().__post_init__()

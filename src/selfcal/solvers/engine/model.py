@@ -57,6 +57,9 @@ class ModelSpec:
         :class:`~selfcal.noise.RobotNoise`).
     setup : Setup
         Where the camera is mounted: which frames are the mount and the scene (the module docstring).
+    free_lens, free_mount : bool
+        Whether the intrinsics and distortion, and the hand-eye transform, are estimated; a fixed part is given
+        to the model (:class:`Fixed`): a stored calibration checked against a new session.
     """
 
     skew: bool = False
@@ -64,6 +67,8 @@ class ModelSpec:
     pixel_noise_px: float = 1.0
     robot_noise: tuple[float, float] | None = None
     setup: Setup = Setup.EYE_IN_HAND
+    free_lens: bool = True
+    free_mount: bool = True
 
     @classmethod
     def of(cls, noise: NoiseModel, length_unit: str, *, skew: bool = False,
@@ -77,17 +82,35 @@ class ModelSpec:
 
     @property
     def intrinsic_names(self) -> tuple[str, ...]:
+        if not self.free_lens:
+            return ()
         return ("fu", "fv", "skew", "u0", "v0") if self.skew else ("fu", "fv", "u0", "v0")
 
     @property
     def distortion_names(self) -> tuple[str, ...]:
-        return DistortionModel(self.distortion).names
+        return DistortionModel(self.distortion).names if self.free_lens else ()
 
     @property
     def calibration_names(self) -> tuple[str, ...]:
         """Names of the calibration parameters (everything but points and pose corrections)."""
-        return (*self.intrinsic_names, *self.distortion_names, "rotation_x", "rotation_y", "rotation_z",
-                "translation_x", "translation_y", "translation_z")
+        mount = ("rotation_x", "rotation_y", "rotation_z", "translation_x", "translation_y", "translation_z")
+        return (*self.intrinsic_names, *self.distortion_names, *(mount if self.free_mount else ()))
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """The parts of a calibration a model holds fixed (:attr:`ModelSpec.free_lens`, :attr:`ModelSpec.free_mount`).
+
+    Attributes
+    ----------
+    K : numpy.ndarray or None, shape (3, 3)
+    distortion : Distortion or None
+    T_mount_camera : numpy.ndarray or None, shape (4, 4)
+    """
+
+    K: np.ndarray | None = None
+    distortion: Distortion | None = None
+    T_mount_camera: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -169,20 +192,23 @@ class Observations:
 class ReprojectionModel:
     """Residuals and analytic Jacobian of the reprojection error (see the module docstring)."""
 
-    def __init__(self, spec: ModelSpec, observations: Observations, R_mount_camera0: np.ndarray):
+    def __init__(self, spec: ModelSpec, observations: Observations, R_mount_camera0: np.ndarray,
+                 fixed: Fixed = Fixed()):
         self.spec = spec
         self.obs = observations
         self.R_mount_camera0 = np.asarray(R_mount_camera0, dtype=float)
+        self.fixed = fixed
         n_int, n_dist = len(spec.intrinsic_names), len(spec.distortion_names)
+        n_mount = 3 if spec.free_mount else 0
         self.n_stations = observations.T_base_flange.shape[0]
         start = 0
         self.s_intrinsics = slice(start, start + n_int)
         start += n_int
         self.s_distortion = slice(start, start + n_dist)
         start += n_dist
-        self.s_rotation = slice(start, start + 3)
-        self.s_translation = slice(start + 3, start + 6)
-        start += 6
+        self.s_rotation = slice(start, start + n_mount)
+        self.s_translation = slice(start + n_mount, start + 2 * n_mount)
+        start += 2 * n_mount
         self.n_calibration = start
         self.s_points = slice(start, start + 3 * observations.n_points)
         start += 3 * observations.n_points
@@ -199,30 +225,39 @@ class ReprojectionModel:
         intrinsics = {"fu": K[0, 0], "fv": K[1, 1], "skew": K[0, 1], "u0": K[0, 2], "v0": K[1, 2]}
         x[self.s_intrinsics] = [intrinsics[n] for n in self.spec.intrinsic_names]
         x[self.s_distortion] = [getattr(distortion, n) for n in self.spec.distortion_names]
-        x[self.s_rotation] = Rotation.from_matrix(self.R_mount_camera0.T @ T_mount_camera[:3, :3]).as_rotvec()
-        x[self.s_translation] = T_mount_camera[:3, 3]
+        if self.spec.free_mount:
+            x[self.s_rotation] = Rotation.from_matrix(self.R_mount_camera0.T @ T_mount_camera[:3, :3]).as_rotvec()
+            x[self.s_translation] = T_mount_camera[:3, 3]
         x[self.s_points] = np.asarray(points_scene, dtype=float).ravel()
         if self.spec.robot_noise and pose_corrections is not None:
             x[self.s_poses] = np.asarray(pose_corrections).ravel()
         return x
 
     def K(self, x: np.ndarray) -> np.ndarray:
+        if not self.spec.free_lens:
+            return self.fixed.K
         values = dict(zip(self.spec.intrinsic_names, x[self.s_intrinsics]))
         return np.array([[values["fu"], values.get("skew", 0.0), values["u0"]],
                          [0.0, values["fv"], values["v0"]], [0.0, 0.0, 1.0]])
 
     def distortion(self, x: np.ndarray) -> Distortion:
+        if not self.spec.free_lens:
+            return self.fixed.distortion
         return Distortion.from_dict(dict(zip(self.spec.distortion_names, x[self.s_distortion])),
                                     self.spec.distortion)
 
     def distortion_vector(self, x: np.ndarray) -> np.ndarray:
         """OpenCV's ``[k1, k2, p1, p2]`` at ``x`` (0 for the coefficients the model fixes)."""
+        if not self.spec.free_lens:
+            return self.fixed.distortion.vector
         vector = np.zeros(4)
         vector[[COEFFICIENT_NAMES.index(n) for n in self.spec.distortion_names]] = x[self.s_distortion]
         return vector
 
     def T_mount_camera(self, x: np.ndarray) -> np.ndarray:
         """The camera's pose in the mount frame (``T_flange_camera`` or ``T_base_camera``)."""
+        if not self.spec.free_mount:
+            return self.fixed.T_mount_camera
         return make_transform(self.R_mount_camera0 @ exp_so3(x[self.s_rotation]), x[self.s_translation])
 
     def points(self, x: np.ndarray) -> np.ndarray:
@@ -254,9 +289,12 @@ class ReprojectionModel:
             E = exp_so3(-corrections[:, :3])  # R_flange_base (corrected) = E R_base_flange_measured^T
             R_mount_scene = E @ np.swapaxes(obs.T_base_flange[:, :3, :3], 1, 2)
             p_mount = np.einsum("mij,mj->mi", R_mount_scene[obs.station], P - t_base_flange[obs.station])
-        omega = x[self.s_rotation]
-        R_camera_mount = exp_so3(-omega) @ self.R_mount_camera0.T
-        p_camera = (p_mount - x[self.s_translation]) @ R_camera_mount.T
+        if self.spec.free_mount:
+            R_camera_mount = exp_so3(-x[self.s_rotation]) @ self.R_mount_camera0.T
+            t_mount_camera = x[self.s_translation]
+        else:
+            R_camera_mount, t_mount_camera = self.fixed.T_mount_camera[:3, :3].T, self.fixed.T_mount_camera[:3, 3]
+        p_camera = (p_mount - t_mount_camera) @ R_camera_mount.T
         z = p_camera[:, 2]
         xy = p_camera[:, :2] / z[:, None]
         return corrections, R_mount_scene, p_mount, R_camera_mount, p_camera, z, xy
@@ -302,10 +340,11 @@ class ReprojectionModel:
 
         # intrinsics
         columns = dict(zip(spec.intrinsic_names, range(self.s_intrinsics.start, self.s_intrinsics.stop)))
-        J_calibration[:, 0, columns["fu"]] = xd
-        J_calibration[:, 1, columns["fv"]] = yd
-        J_calibration[:, 0, columns["u0"]] = 1.0
-        J_calibration[:, 1, columns["v0"]] = 1.0
+        if columns:
+            J_calibration[:, 0, columns["fu"]] = xd
+            J_calibration[:, 1, columns["fv"]] = yd
+            J_calibration[:, 0, columns["u0"]] = 1.0
+            J_calibration[:, 1, columns["v0"]] = 1.0
         if "skew" in columns:
             J_calibration[:, 0, columns["skew"]] = yd
 
@@ -327,9 +366,10 @@ class ReprojectionModel:
         P_xy[:, 1, 2] = -xy[:, 1] / z
         G = np.einsum("ij,mjk,mkl->mil", A, D, P_xy)  # d(u, v) / dp_camera, (M, 2, 3)
 
-        omega = x[self.s_rotation]
-        J_calibration[:, :, self.s_rotation] = G @ (skew_matrix(p_camera) @ left_jacobian(-omega))
-        J_calibration[:, :, self.s_translation] = G @ (-R_camera_mount)
+        if spec.free_mount:
+            omega = x[self.s_rotation]
+            J_calibration[:, :, self.s_rotation] = G @ (skew_matrix(p_camera) @ left_jacobian(-omega))
+            J_calibration[:, :, self.s_translation] = G @ (-R_camera_mount)
         G_m = G @ R_camera_mount  # d(u, v) / dp_mount
         R_mount_scene_obs = R_mount_scene[obs.station]
         J_point = G_m @ R_mount_scene_obs

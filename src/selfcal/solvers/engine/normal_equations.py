@@ -64,7 +64,7 @@ class BlockNormal:
         self.W = blocks.W / (scale_c[None, :, None] * scale_p[:, None, :])
         self.V = blocks.V / (scale_p[:, :, None] * scale_p[:, None, :])
         self.g_c, self.g_p = blocks.g_camera / scale_c, blocks.g_point / scale_p
-        self.W_flat = self.W.transpose(1, 0, 2).reshape(len(scale_c), -1)  # (C, 3 N): the points side by side
+        self.W_flat = self.W.transpose(1, 0, 2).reshape(len(scale_c), 3 * len(scale_p))  # (C, 3 N): side by side
         self.scale_c, self.scale_p = scale_c, scale_p
         self.scale = self._to_x(scale_c, scale_p)
         self.gradient = self._to_x(self.g_c, self.g_p)
@@ -84,7 +84,7 @@ class BlockNormal:
         ``U - sum_k W_k V_k^-1 W_k^T``."""
         np.linalg.cholesky(V)  # LinAlgError unless every point block is positive definite
         V_inv = np.linalg.inv(V)
-        WV = (self.W @ V_inv).transpose(1, 0, 2).reshape(len(U), -1)
+        WV = (self.W @ V_inv).transpose(1, 0, 2).reshape(len(U), self.W_flat.shape[1])
         return V_inv, WV, U - WV @ self.W_flat.T
 
     def solve(self, damping: float) -> np.ndarray:
@@ -93,7 +93,7 @@ class BlockNormal:
         U = self.U + damping * np.diag(np.diag(self.U) + 1e-12)
         V = self.V + damping * (np.einsum("nii->ni", self.V) + 1e-12)[:, :, None] * np.eye(3)
         V_inv, WV, S = self._reduce(U, V)
-        step_c = cho_solve(cho_factor(S), -self.g_c + WV @ self.g_p.ravel())
+        step_c = cho_solve(cho_factor(S), -self.g_c + WV @ self.g_p.ravel()) if len(S) else np.zeros(0)
         step_p = -np.einsum("nij,nj->ni", V_inv, self.g_p + (self.W_flat.T @ step_c).reshape(-1, 3))
         return self._to_x(step_c, step_p)
 
@@ -125,6 +125,8 @@ class BlockNormal:
         point_eigenvalues = np.linalg.eigvalsh(self.V)
         if point_eigenvalues.size and np.any(point_eigenvalues[:, 0] <= SINGULAR_RCOND * point_eigenvalues[:, -1]):
             return np.full((C, C), np.nan), float("inf")
+        if C == 0:  # everything but the points held fixed
+            return np.zeros((0, 0)), 1.0
         _, _, S = self._reduce(self.U, self.V)
         eigenvalues, vectors = np.linalg.eigh(S)
         if eigenvalues[0] <= SINGULAR_RCOND * eigenvalues[-1]:

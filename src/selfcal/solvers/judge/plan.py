@@ -22,7 +22,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.errors import DegenerateError
-from selfcal.motions import Motion, MotionKind, MotionPlan
+from selfcal.geometry import rotation_angle_deg
+from selfcal.motions import Motion, MotionKind, MotionPlan, Tolerances
 from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.engine.uncertainty import cramer_rao_bound
@@ -121,6 +122,27 @@ def check_flange_moves(plan: MotionPlan, reason: str) -> None:
         raise DegenerateError(f"{reason}; the flange moves by at most {largest_mm:.3g} mm between stations, "
                               "which no calibration can use: if the poses are in metres, the session must "
                               "say units.length: m")
+
+
+def check_motions(session: Session, tolerances: Tolerances) -> None:
+    """Refuse, for every method, stations that cannot determine a hand-eye calibration, in the robot's terms and
+    before anything else: a flange that never turns (the camera's place on it cannot be told from the scene's), a
+    flange origin that never moves (the scale of the scene and of the hand-eye translation cannot be told apart),
+    or one that moves by less than :data:`UNIT_HINT_MM` (metres written as millimetres)."""
+    T = session.T_base_flange
+    reference = T[session.reference_index]
+    turn = np.asarray(rotation_angle_deg(np.swapaxes(T[:, :3, :3], 1, 2) @ reference[:3, :3]))
+    moved_mm = length_to_mm(float(np.linalg.norm(T[:, :3, 3] - reference[:3, 3], axis=1).max()), session.length_unit)
+    if turn.max() <= tolerances.orientation_deg:
+        raise DegenerateError(
+            f"no station turns the flange: every one keeps the reference orientation (within {turn.max():.2g} deg), "
+            "so the camera's position on the flange cannot be told from the scene's; add stations that rotate the "
+            "flange about two different axes")
+    if moved_mm < UNIT_HINT_MM:
+        raise DegenerateError(
+            f"the flange moves by at most {moved_mm:.3g} mm between stations, which no calibration can use (the scale "
+            "of the scene and of the hand-eye translation cannot be told apart): if the poses are in metres, the "
+            "session must say units.length: m; else add stations that move the flange")
 
 
 def check_linear_plan(plan: MotionPlan) -> None:

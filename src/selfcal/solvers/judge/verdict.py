@@ -34,6 +34,8 @@ class Thresholds:
     structure_f_poor: float = 10.0
     station_f_poor: float = 4.0
     robot_factor_poor: float = 4.0
+    robot_rotation_deg_implausible: float = 1.0  # an estimated pose noise beyond any robot's: the poses read wrongly
+    robot_position_mm_implausible: float = 10.0
 
 
 def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Residuals | None, np.ndarray]:
@@ -98,7 +100,14 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
             poor.append(text + ": check --pixel-noise, lens distortion (--distortion) and the robot's pose "
                                "noise (--robot-noise)")
     if fit is not None:
-        poor += _structure_reasons(fit, thresholds)
+        poor += _fit_reasons(fit, thresholds)
+        noise = fit.noise
+        if noise is not None and (noise.rotation_deg > thresholds.robot_rotation_deg_implausible
+                                  or noise.position_mm > thresholds.robot_position_mm_implausible):
+            failed.append(f"the data show a pose noise of {noise.rotation_deg:.2g} deg and {noise.position_mm:.2g} mm, "
+                          "far beyond any robot's (arms repeat to hundredths of a degree and tenths of a millimetre): "
+                          "the poses are read wrongly; check pose_convention (the quaternion order, the Euler "
+                          "sequence), the angle unit and the length unit")
     uncertainty = calibration.uncertainty
     if uncertainty is not None:
         std = uncertainty.std
@@ -136,24 +145,49 @@ MIN_REDUNDANCY = 10.0
 IMMATERIAL_PX = 0.02
 
 
-def _structure_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
-    """What the residuals say the model lacks: a radial trend (the lens), per-station offsets or pose
-    corrections out of proportion to the stated robot noise (the robot)."""
+def _structure(fit: FitReport, thresholds: Thresholds) -> tuple[list[str], list[str]]:
+    """What the residuals say the model lacks, a radial trend (the lens) or per-station offsets (the robot): the
+    reasons that make a calibration ``poor``, and the notes of a model the choice by held-out prediction found no
+    better (a richer model that fits the residuals but predicts new stations no better is not what is missing)."""
+    reasons, notes = [], []
+    structure, material = fit.structure, max(fit.noise_estimate_px / 2, IMMATERIAL_PX)
+    if structure is None:
+        return reasons, notes
+    if structure.radial_f > thresholds.structure_f_poor and structure.radial_px > material:
+        finding = (f"the residuals grow with the distance from the principal point ({structure.radial_px:.2g} px at the "
+                   f"edge, F = {structure.radial_f:.3g})")
+        if fit.choice is not None and fit.lens is not None:
+            notes.append(f"{finding}: a richer lens model fits them, but predicted held-out stations no better than "
+                         f"{fit.distortion}")
+        else:
+            reasons.append(f"{finding}: lens distortion that the {fit.distortion} model lacks; use --distortion auto "
+                           "or a richer model")
+    if structure.station_f > thresholds.station_f_poor and structure.station_offset_px > material:
+        finding = (f"the residuals share an offset at each station ({structure.station_offset_px:.2g} px RMS, "
+                   f"F = {structure.station_f:.3g})")
+        if fit.choice is not None and fit.noise is not None:
+            notes.append(f"{finding}: the recorded poses are noisier than {'exact' if fit.robot_noise is None else 'modelled'}, "
+                         "but modelling more of their noise predicted held-out stations no better")
+        else:
+            reasons.append(f"{finding}: the recorded flange poses are noisier than modelled; use --robot-noise auto")
+    return reasons, notes
+
+
+def structure_notes(calibration: Calibration, thresholds: Thresholds = Thresholds()) -> list[str]:
+    """The residual structure that the choice by held-out prediction found not worth modelling (warnings, not
+    reasons of the verdict)."""
+    return [] if calibration.fit is None else _structure(calibration.fit, thresholds)[1]
+
+
+def _fit_reasons(fit: FitReport, thresholds: Thresholds) -> list[str]:
+    """What the fit says is questionable: an ambiguous start, structure in the residuals, pose corrections out of
+    proportion to the stated robot noise."""
     reasons = []
     if fit.start.ambiguous:
         reasons.append(f"the global search found another calibration whose RMS is only {fit.start.gap:.3g} times "
                        "this one's: the optimum may not be the global one; give a prior (--prior-intrinsics, "
                        "--prior-mount) or add pure translations")
-    structure, material = fit.structure, max(fit.noise_estimate_px / 2, IMMATERIAL_PX)
-    if structure is not None:
-        if structure.radial_f > thresholds.structure_f_poor and structure.radial_px > material:
-            reasons.append(f"the residuals grow with the distance from the principal point ({structure.radial_px:.2g} px "
-                           f"at the edge, F = {structure.radial_f:.3g}): lens distortion that the {fit.distortion} model "
-                           "lacks; use --distortion auto or a richer model")
-        if structure.station_f > thresholds.station_f_poor and structure.station_offset_px > material:
-            reasons.append(f"the residuals share an offset at each station ({structure.station_offset_px:.2g} px RMS, "
-                           f"F = {structure.station_f:.3g}): the recorded flange poses are noisier than modelled; use "
-                           "--robot-noise auto")
+    reasons += _structure(fit, thresholds)[0]
     if fit.robot_noise is not None and fit.noise is None and fit.variance_components:
         for group, stated, unit in (("position", fit.robot_noise.position_mm, "mm"),
                                     ("rotation", fit.robot_noise.rotation_deg, "deg")):

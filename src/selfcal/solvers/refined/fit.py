@@ -23,8 +23,8 @@ import numpy as np
 
 from selfcal.camera import Distortion
 from selfcal.errors import DegenerateError
-from selfcal.fit_report import (LensChoice, NoiseEstimate, Outlier, ResidualStructure, StartKind, StartReport,
-                                VarianceComponent)
+from selfcal.fit_report import (Choice, LensChoice, NoiseEstimate, Outlier, Prediction, ResidualStructure, StartKind,
+                                StartReport, VarianceComponent)
 from selfcal.motions import MotionPlan
 from selfcal.noise import Loss, NoiseModel
 from selfcal.result import CalibrationWarning, Downweighted, Residuals, Uncertainty, WarningKind
@@ -113,8 +113,11 @@ class Fit:
         return self.result.x
 
 
-def _lm(model: ReprojectionModel, x0: np.ndarray, noise: NoiseModel, ftol: float) -> LMResult:
-    return fit_reprojection(model, x0, noise.loss, noise.loss_scale_px / model.spec.pixel_noise_px, ftol)
+def lm(model: ReprojectionModel, x0: np.ndarray, noise: NoiseModel, ftol: float,
+       max_iterations: int = 200) -> LMResult:
+    """Levenberg-Marquardt of ``model`` from ``x0``, weighted with ``noise`` (its loss at its scale)."""
+    return fit_reprojection(model, x0, noise.loss, noise.loss_scale_px / model.spec.pixel_noise_px, ftol,
+                            max_iterations)
 
 
 def fit(session: Session, start: Start, spec: ModelSpec, noise: NoiseModel, ftol: float = 1e-12) -> Fit:
@@ -131,14 +134,14 @@ def fit(session: Session, start: Start, spec: ModelSpec, noise: NoiseModel, ftol
         raise DegenerateError("no point is seen at two stations: nothing to refine on")
     observations = Observations.from_points(session.points_px[:, used], session.T_base_flange)
     model = ReprojectionModel(spec, observations, start.T_mount_camera[:3, :3])
-    _check_redundancy(model)
+    check_redundancy(model)
     x0 = model.pack(K0, start.distortion, start.T_mount_camera, points0[used])
     warnings = start.warnings
     if not used.all():
         warnings += (CalibrationWarning(
             WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
             + " are seen at fewer than two stations; refinement does not use them"),)
-    return Fit(model, _lm(model, x0, noise, ftol), used, noise, start, warnings)
+    return Fit(model, lm(model, x0, noise, ftol), used, noise, start, warnings)
 
 
 def refit(previous: Fit, spec: ModelSpec, noise: NoiseModel | None = None, *, ftol: float = 1e-12,
@@ -147,13 +150,14 @@ def refit(previous: Fit, spec: ModelSpec, noise: NoiseModel | None = None, *, ft
     corrections too, with another lens model or noise (default ``previous.noise``)."""
     old, x = previous.model, previous.x if x is None else x
     noise = previous.noise if noise is None else noise
-    model = ReprojectionModel(spec, old.obs, old.R_mount_camera0)
-    _check_redundancy(model)
+    model = ReprojectionModel(spec, old.obs, old.R_mount_camera0, old.fixed)
+    check_redundancy(model)
     x0 = model.pack(old.K(x), old.distortion(x), old.T_mount_camera(x), old.points(x), old.pose_corrections(x))
-    return Fit(model, _lm(model, x0, noise, ftol), previous.used, noise, previous.start, previous.warnings)
+    return Fit(model, lm(model, x0, noise, ftol), previous.used, noise, previous.start, previous.warnings)
 
 
-def _check_redundancy(model: ReprojectionModel) -> None:
+def check_redundancy(model: ReprojectionModel) -> None:
+    """Refuse a model with no more image coordinates than free parameters."""
     n_free = model.size - (6 * model.n_stations if model.spec.robot_noise else 0)
     n_coordinates = model.obs.station.size * 2
     if n_coordinates <= n_free:
@@ -250,6 +254,10 @@ class Solved:
     suspects : tuple of Outlier
         With the linear loss: the observations that fail the outlier test.
     warnings : tuple of CalibrationWarning
+    prediction : Prediction or None
+        The fit's held-out prediction.
+    choice : Choice or None
+        With automatic settings: the candidates and the one chosen.
     """
 
     session: Session
@@ -259,3 +267,5 @@ class Solved:
     noise: NoiseEstimate | None
     suspects: tuple[Outlier, ...]
     warnings: tuple[CalibrationWarning, ...]
+    prediction: Prediction | None = None
+    choice: Choice | None = None

@@ -12,7 +12,8 @@ coefficients and ``sigma`` the image noise: the larger of the expected pixel noi
 determined model's estimate, so that neither an optimistic expectation nor exact data lets every small
 improvement count. A model is eligible only when the data determine each of its coefficients
 (``|value| >= DETERMINED x`` its standard error) and its fit converged; of the eligible models the lowest
-BIC wins (:class:`~selfcal.fit_report.LensChoice` carries every model's score).
+BIC wins (:class:`~selfcal.fit_report.LensChoice` carries every model's score). The eligible models then go on
+to the choice by held-out prediction (:mod:`selfcal.solvers.refined.pipeline`), the criterion a pre-screen.
 """
 
 from __future__ import annotations
@@ -47,9 +48,10 @@ def determined(fitted: Fit, summary: FitSummary) -> bool:
 
 
 def choose_lens(session: Session, start: Start, spec_of: Callable[[DistortionModel], ModelSpec],
-                noise: NoiseModel) -> tuple[LensChoice, Fit]:
+                noise: NoiseModel) -> tuple[LensChoice, dict[DistortionModel, Fit]]:
     """Refine every candidate from ``start`` at the stated ``noise`` (a :class:`~selfcal.noise.NoiseModel`;
-    ``spec_of`` gives each candidate's model) and choose one; its fit is at :data:`SCREENING_FTOL`."""
+    ``spec_of`` gives each candidate's model) and choose one by the information criterion; every candidate's fit,
+    at :data:`SCREENING_FTOL`."""
     fits: list[tuple[Fit, FitSummary]] = []
     for model in CANDIDATES:
         try:
@@ -71,5 +73,5 @@ def choose_lens(session: Session, start: Start, spec_of: Callable[[DistortionMod
         scores[str(f.model.spec.distortion)] = float(rss / sigma ** 2 + len(f.model.spec.distortion_names) * np.log(n))
     best = min(range(len(fits)), key=lambda i: scores[str(fits[i][0].model.spec.distortion)] if ok[i] else np.inf)
     undetermined = tuple(f.model.spec.distortion for (f, _), good in zip(fits, ok) if not good)
-    chosen = fits[best][0]
-    return LensChoice(chosen.model.spec.distortion, scores, undetermined), chosen
+    return (LensChoice(fits[best][0].model.spec.distortion, scores, undetermined),
+            {f.model.spec.distortion: f for f, _ in fits})
