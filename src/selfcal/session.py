@@ -238,6 +238,9 @@ class Session:
         point_names = tuple(str(p) for p in point_names)
         if point_names and (len(point_names) != points_px.shape[1] or len(set(point_names)) != len(point_names)):
             raise fail(f"point_names must be {points_px.shape[1]} unique labels, one per point")
+        unprintable = next((name for name in point_names if not name.isprintable() or not name.strip()), None)
+        if unprintable is not None:
+            raise fail(f"point name {unprintable!r} is empty or holds a control character; use printable characters")
         stations = tuple(Station(name, T_base_flange[i].copy(), points_px[i].copy(), images[i])
                          for i, name in enumerate(names))
         setup = Setup.parse(setup, f"{label}: setup")

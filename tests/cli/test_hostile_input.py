@@ -36,6 +36,8 @@ CASES = {
     "a boolean in a pose": (session_text(pose="[600, true, 800, 0, 0.7071068, 0.7071068, 0]"), "True is not"),
     "a key given twice": (session_text(extra="image_size: [640, 480]\n"), "'image_size' is given twice"),
     "a control character in a name": (session_text(name='"s\\u0007"'), "control character"),
+    "a number as a key": (session_text(extra="1: a\n"), "the key 1 is not text; quote it"),
+    "nested 100 000 deep": ("format: " + "[" * 100000 + "]" * 100000 + "\n", "nest"),
 }
 
 
@@ -76,6 +78,49 @@ def test_numeric_options_refuse_nan_infinity_and_out_of_range(tmp_path, option):
     path.write_text(session_text())
     code, _, err = run("solve", path, *option)
     assert code == 2 and option[0] in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["simulate", "--scene", "rich", "--seed", "-1"], "Invalid value for '--seed': -1 is not in the range"),
+    (["solve"], "Missing argument 'SESSIONS...'"),
+    (["solve", "x.yaml", "--bogus"], "No such option '--bogus'"),
+    (["nope"], "No such command 'nope'"),
+])
+def test_usage_errors_are_one_line(arguments, message):
+    code, _, err = run(*arguments)
+    assert code == 2 and err.startswith("selfcal: error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_unwritable_output_is_exit_2_naming_it(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    session = tmp_path / "rich.yaml"
+    assert run("simulate", "--scene", "rich", "--out", session)[0] == 0
+    for arguments in (["simulate", "--scene", "rich", "--out", blocker / "x.yaml"],
+                      ["report", session, "--out", blocker / "page"],
+                      ["plan", "--intrinsics-guess", "800,600,400,280", "--image-size", "1000,1000", "--mount-guess",
+                       "xyz_rotvec:13.79,-13.10,-23.43,0.728,-80.04,-2.332", "--points-camera",
+                       "200,200,500;-200,-200,500", "--reference-pose", "xyz_euler_xyz:600,0,800,180,0,90",
+                       "--stations", "6", "--out", blocker / "plan.yaml"]):
+        code, _, err = run(*arguments)
+        assert code == 2 and str(blocker) in err and len(err.strip().splitlines()) == 1, (arguments, err)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("T_flange_camera", [["a"] * 4] * 4, "'T_flange_camera' must be a 4 x 4 matrix"),
+    ("T_flange_camera", [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "must be a rigid transform"),
+    ("units", "mm", "'units' must be"),
+])
+def test_a_malformed_prior_file_is_named(tmp_path, field, value, message):
+    session = tmp_path / "rich.yaml"
+    assert run("simulate", "--scene", "rich", "--out", session)[0] == 0
+    code, out, _ = run("solve", session, "--json")
+    result = json.loads(out)
+    result[field] = value
+    prior = tmp_path / "prior.json"
+    prior.write_text(json.dumps(result))
+    code, _, err = run("solve", session, "--prior-mount", prior, "--prior-intrinsics", "800,800,500,500")
+    assert code == 2 and f"--prior-mount: {prior}" in err and message in err and len(err.strip().splitlines()) == 1
 
 
 def test_simulate_refuses_a_nan_noise(tmp_path):

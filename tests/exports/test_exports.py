@@ -414,7 +414,7 @@ def test_export_command_writes_ros2_and_opencv_from_solve_json(tmp_path):
 
 @pytest.mark.parametrize("arguments, message", [
     (["--to", "urdf"], "not a selfcal-result/1 file"),
-    (["--to", "ros-tf", "--child", "my camera"], "--child: 'my camera' is not a frame name"),
+    (["--to", "ros-tf", "--child", "my camera"], "--child: 'my camera' is not a ROS name"),
     (["--to", "nope"], "unknown export format"),
 ])
 def test_export_command_errors_are_one_line(tmp_path, arguments, message):

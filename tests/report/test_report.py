@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from helpers import DATA_DIR, run_cli
 
@@ -135,6 +136,15 @@ def test_a_planned_session_shows_the_prediction_beside_the_result(tmp_path):
     assert code == 0, err
     text = (tmp_path / "page" / "index.html").read_text()
     assert "Planned against achieved" in text and "<td>fu</td>" in text
+    # a plan block's text is text on the page, never markup
+    data = yaml.safe_load(session.read_text())
+    data["plan"]["pixel_noise_px"] = "<script>alert(1)</script>"
+    data["plan"]["predicted_std"]["fu"] = "<b>x</b>"
+    session.write_text(yaml.safe_dump(data))
+    code, _, err = run_cli("report", session, "--out", tmp_path / "page", "--pixel-noise", "0.5")
+    assert code == 0, err
+    text = (tmp_path / "page" / "index.html").read_text()
+    assert "<script>alert" not in text and "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "<b>x</b>" not in text
 
 
 def chromium() -> str:
@@ -214,3 +224,45 @@ def test_an_eye_to_hand_report_shows_the_fixed_camera_and_reprojects_through_the
     write_session(replace(gripper_world().to_session(), setup=Setup.EYE_IN_HAND), other)
     code, _, err = run_cli("report", other, result, "--out", tmp_path / "other")
     assert code == 2 and "an eye-to-hand result, but" in err and "is an eye-in-hand session" in err
+
+
+def test_a_report_that_fails_midway_leaves_the_previous_one_whole(tmp_path, monkeypatch):
+    session = tmp_path / "rich.yaml"
+    assert run_cli("simulate", "--scene", "rich", "--image-noise", "0.3", "--out", session)[0] == 0
+    folder = tmp_path / "page"
+    (folder).mkdir()
+    (folder / "notes.txt").write_text("mine")  # the user's own file in the folder stays
+    assert run_cli("report", session, "--out", folder, "--pixel-noise", "0.3")[0] == 0
+    before = {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    from selfcal.report import page as page_module
+
+    def broken(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(folder / "index.html"))
+
+    monkeypatch.setattr(page_module, "render_page", broken)
+    code, _, err = run_cli("report", session, "--out", folder, "--pixel-noise", "0.5")
+    assert code == 2 and "No space left on device" in err and len(err.strip().splitlines()) == 1, err
+    after = {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    assert after == before and sorted(p.name for p in folder.iterdir()) == ["figures", "index.html", "notes.txt"]
+    monkeypatch.undo()
+    assert run_cli("report", session, "--out", folder, "--pixel-noise", "0.5")[0] == 0
+    assert (folder / "notes.txt").read_text() == "mine" and (folder / "figures" / "scene.png").is_file()
+    assert sorted(p.name for p in folder.iterdir()) == ["figures", "index.html", "notes.txt"]
+
+
+def test_long_names_and_a_point_far_outside_the_image_keep_every_overlay(rendered_report, tmp_path):
+    """Station names of 300 characters (file names are bounded) and a point at 1e12 px (not drawn, not a crash)."""
+    session, _ = rendered_report
+    data = yaml.safe_load(session.read_text())
+    for k, station in enumerate(data["stations"]):
+        station["name"] = f"{k}-" + "é" * 300
+        station["image"] = str((session.parent / station["image"]).resolve())
+    data["reference"] = data["stations"][0]["name"]
+    data["stations"][3]["points"][0] = [1e12, -1e12]
+    hostile = tmp_path / "long.yaml"
+    hostile.write_text(yaml.safe_dump(data, allow_unicode=True), encoding="utf-8")
+    code, _, err = run_cli("report", hostile, "--out", tmp_path / "page", "--pixel-noise", "0.1")
+    assert code in (0, 1), err
+    checker = checked_page(tmp_path / "page" / "index.html")
+    overlays = [src for src in checker.images if src.startswith("overlays/")]
+    assert len(overlays) == 11 and all(len(Path(src).name.encode()) < 100 for src in overlays)

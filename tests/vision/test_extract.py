@@ -121,9 +121,23 @@ def test_extract_on_the_command_line_with_csv_poses_and_overlays(rendered, tmp_p
     assert json.loads(stdout)["verdict"] == "good"
 
 
+def _png_claiming(width: int, height: int) -> bytes:
+    """A PNG whose header declares ``width x height`` pixels, with almost no data."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\x00" * 100))
+            + chunk(b"IEND", b""))
+
+
 @pytest.mark.parametrize("change, message", [
     (lambda f: (f / "zz.png").write_text("not an image"), "cannot read the image"),
     (lambda f: cv2.imwrite(str(f / "zz.png"), np.zeros((10, 10), np.uint8)), "must have the same size"),
+    (lambda f: (f / "zz.png").write_bytes(_png_claiming(60000, 60000)), "declares more pixels than OpenCV decodes"),
 ])
 def test_bad_images(rendered, tmp_path, change, message):
     feature, folder, paths = rendered

@@ -35,6 +35,7 @@ def test_an_image_mask_is_black_where_excluded(tmp_path):
     ({"exclude_px": [[[0, 0], [1, 1]]]}, r"exclude_px\[0\]"),
     ({"exclude_px": [[[0, 0], [1, "a"], [2, 2]]]}, r"exclude_px\[0\]"),
     ({"exclude_px": [[[0, 0], [1, None], [2, 2]]]}, r"exclude_px\[0\]"),
+    ({"exclude_px": [[[0, 0], [5e9, 0], [0, 50]]]}, r"exclude_px\[0\] has a vertex beyond 1e\+06 px"),
 ])
 def test_bad_polygon_files_are_refused(tmp_path, content, message):
     path = tmp_path / "mask.json"

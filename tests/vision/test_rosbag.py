@@ -149,6 +149,26 @@ def test_a_bag_gives_one_station_per_stop_with_the_recorded_poses(world_and_imag
         assert abs(error) < 3 * std[f"translation_{axis}"] * 1000, axis
 
 
+def test_a_failed_bag_extraction_leaves_the_previous_images_and_session_whole(world_and_images, tmp_path):
+    world, images = world_and_images
+    bag = write_bag(tmp_path / "cell", "mcap", world, images)
+    out = tmp_path / "cell.yaml"
+    arguments = ["extract", "--bag", bag, "--image-topic", "/camera/image", "--base-frame", "base_link",
+                 "--flange-frame", "tool0", "--stationary", "--out", out]
+    assert run_cli(*arguments, "--detector", "circles")[0] == 0
+    before = {p.name: p.read_bytes() for p in (tmp_path / "cell-images").iterdir()}
+    session_before = out.read_text()
+    code, _, err = run_cli(*arguments, "--detector", "chessboard:9x6")  # no chessboard in these images
+    assert code == 2 and "board was not found" in err, err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "cell-images").iterdir()} == before
+    assert out.read_text() == session_before
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no staging folder left
+    assert run_cli(*arguments, "--detector", "circles")[0] == 0  # a good run replaces them, in place
+    session = load_session(out)
+    assert all((out.parent / station.image).is_file() and station.image.startswith("cell-images/")
+               for station in session.stations)
+
+
 def test_bag_errors_name_the_topic_and_the_frames(world_and_images, tmp_path):
     world, images = world_and_images
     bag = write_bag(tmp_path / "cell", "mcap", world, images[:2] * 6)

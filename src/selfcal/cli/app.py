@@ -37,6 +37,14 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except SelfcalError as error:
             raise CommandError(str(error)) from None
+        except click.UsageError as error:  # one line, as every error (click's own is usage, hint and error)
+            command = f"selfcal {ctx.invoked_subcommand}" if ctx.invoked_subcommand else "selfcal"
+            raise CommandError(f"{error.format_message()} (see '{command} --help')") from None
+        except OSError as error:  # a path that cannot be read or written (a figure, an image, a folder)
+            if error.filename is None:
+                raise
+            raise CommandError(f"{error.filename}: cannot write or read it ({error.strerror or error}); check the "
+                               "path and its permissions") from None
         except ModuleNotFoundError as error:
             if error.name not in OPTIONAL_LIBRARIES:
                 raise

@@ -22,7 +22,7 @@ from selfcal.solvers import calibrate
 @click.command()
 @click.option("--image-noise", type=NON_NEGATIVE, default=0.0, show_default=True, metavar="PX",
               help="Gaussian noise on the image points of the paper's scene.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise generators.")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Seed of the noise generators.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Keep the simulated sessions, truths and images in this folder [default: a temporary folder].")
 @click.option("--no-images", is_flag=True, help="Skip the second part (rendered images -> extract -> solve).")

@@ -20,7 +20,7 @@ EXPERIMENT_NAMES = ("image-noise", "motion-noise", "depth-offset", "vs-opencv", 
 @click.option("--methods", default="sun2017,linear,refined", show_default=True,
               help="Comma-separated selfcal methods (vs-opencv adds OpenCV's five hand-eye methods; name "
                    "'opencv' to keep them when you list methods).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every noise generator.")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Seed of every noise generator.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for results.csv, tables.md and the plots.")
 @click.option("--update-doc", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,

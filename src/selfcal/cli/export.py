@@ -9,6 +9,7 @@ import click
 
 from selfcal.errors import InputError
 from selfcal.exports import FORMATS, ExportOptions, export as export_text, format_names, writer_for
+from selfcal.io.output import refuse_overwriting_inputs, write_text
 from selfcal.io.result_file import load_result
 from selfcal.result import Verdict
 
@@ -46,22 +47,21 @@ def export(result, format_name, out, parent, child, mount_frame, camera_name, le
       selfcal export cell.result.json --to opencv-yaml --out camera.yaml
       selfcal export cell.result.json --to pose:kuka_abc --length-unit mm
     """
-    for name, value in (("--parent", parent), ("--child", child), ("--camera-name", camera_name)):
-        if value is not None and (not value.strip() or any(c.isspace() or c in "\"'<>&" for c in value)):
-            raise InputError(f"{name}: {value!r} is not a frame name; use letters, digits, _ and /")
     options = ExportOptions(parent=parent, child=child, mount_frame=mount_frame, camera_name=camera_name,
                             length_unit=length_unit, force=force)
     writer_for(format_name, options)  # a wrong format or option is reported before the file is read
+    if out != "-":
+        refuse_overwriting_inputs(out, [result])
     calibration = load_result(result)
-    text = export_text(calibration, format_name, options)
+    try:
+        text = export_text(calibration, format_name, options)
+    except InputError as error:
+        raise InputError(f"{result}: {error}") from None
     if calibration.verdict == Verdict.POOR:
         click.echo(f"selfcal: note: {result}: the calibration's verdict is poor "
                    f"({'; '.join(calibration.verdict_reasons)}); exported, and said so in the file", err=True)
     if out == "-":
         click.echo(text, nl=False)
         return
-    try:
-        Path(out).write_text(text)
-    except OSError as error:
-        raise InputError(f"{out}: cannot write the file ({error.strerror or error})") from None
+    write_text(out, text)
     click.echo(f"wrote {out} ({format_name})", err=True)

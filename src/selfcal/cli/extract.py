@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -80,9 +84,11 @@ def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame,
     from selfcal.vision.extract import load_gray
     from selfcal.vision.overlays import write_overlays
 
+    staging = None
     if bag is not None:
-        images, poses, format_unit = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed,
-                                               tf_tolerance, image_glob, poses_source, pose_format, out)
+        images, poses, format_unit, staging = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary,
+                                                        max_speed, tf_tolerance, image_glob, poses_source, pose_format,
+                                                        out)
     else:
         given = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
                                           ("--pose-format", pose_format)) if value is None]
@@ -95,10 +101,16 @@ def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame,
     length_unit = units or format_unit
     if length_unit is None:
         raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
-    prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
-    extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
-                             reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior,
-                             mask=mask, setup=setup)
+    try:
+        prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
+        extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
+                                 reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior,
+                                 mask=mask, setup=setup)
+        if staging is not None:  # the bag's images replace the previous ones only now that the session is made
+            extraction, images = _images_in_place(extraction, images, staging, _bag_images(out))
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
     write_session(extraction.session, out)
     session = extraction.session
     seen = np.all(np.isfinite(session.points_px), axis=2)
@@ -138,6 +150,42 @@ def _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max
                       tf_tolerance_s=tf_tolerance, max_speed=(mm_s / 1000.0, deg_s))
     for note in frames.notes:
         click.echo(f"  - {note}")
-    images = write_frames(frames, out.parent / f"{out.stem}-images")
-    click.echo(f"{len(images)} images from {bag} written to {out.parent / f'{out.stem}-images'}")
-    return images, frames.T_base_flange, "m"
+    try:  # written beside the previous images, which stay until this extraction has made its session
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.stem}-images."))
+    except OSError as error:
+        raise InputError(f"{out.parent}: cannot write the images ({error.strerror or error})") from None
+    try:
+        images = write_frames(frames, staging)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    click.echo(f"{len(images)} images from {bag} written to {_bag_images(out)}")
+    return images, frames.T_base_flange, "m", staging
+
+
+def _bag_images(out: Path) -> Path:
+    """Where the images of a bag extracted into the session ``out`` go: ``<out>-images/`` beside it."""
+    return out.parent / f"{out.stem}-images"
+
+
+def _images_in_place(extraction, images: list[Path], staging: Path, final: Path):
+    """Swap the folder of images written to ``staging`` in as ``final`` (the previous one removed after the swap),
+    and point the extraction's session at them."""
+    retired = final.with_name(f".{final.name}.replaced") if final.exists() else None
+    try:
+        if retired is not None:
+            shutil.rmtree(retired, ignore_errors=True)
+            os.rename(final, retired)
+        os.rename(staging, final)
+    except OSError as error:
+        if retired is not None and not final.exists():
+            os.rename(retired, final)
+        raise InputError(f"{final}: cannot write the images ({error.strerror or error})") from None
+    if retired is not None:
+        shutil.rmtree(retired, ignore_errors=True)
+    session = extraction.session  # its image paths are relative to its folder, which holds both
+    prefix = f"{staging.name}/"
+    stations = tuple(replace(s, image=f"{final.name}/{s.image[len(prefix):]}")
+                     if s.image and s.image.startswith(prefix) else s for s in session.stations)
+    return replace(extraction, session=replace(session, stations=stations)), [final / p.name for p in images]

@@ -17,7 +17,7 @@ import numpy as np
 
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import parse_pose_convention, pose_to_transform
-from selfcal.io.structured import read_structured_file
+from selfcal.io.result_file import load_result
 from selfcal.camera import DistortionModel
 from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Tolerances
 from selfcal.noise import Loss, RobotNoise
@@ -51,17 +51,12 @@ def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str 
     selfcal-result/1 file's ``T_flange_camera`` (``T_base_camera`` for eye-to-hand) converted to ``length_unit``."""
     path = Path(text)
     if result_file and path.is_file():
-        data = read_structured_file(path)
-        if not isinstance(data, dict) or data.get("format") != "selfcal-result/1":
-            raise InputError(f"{option}: {path} is not a selfcal-result/1 file")
-        mount = "T_base_camera" if data.get("setup") == "eye-to-hand" else "T_flange_camera"
-        if mount not in data:
-            raise InputError(f"{option}: {path} holds no {mount}")
-        T = np.asarray(data[mount], dtype=float)
-        unit = data.get("units", {}).get("length")
-        if unit not in LENGTH_UNITS_IN_MM:
-            raise InputError(f"{option}: {path} names no length unit")
-        T[:3, 3] *= LENGTH_UNITS_IN_MM[unit] / LENGTH_UNITS_IN_MM[length_unit]
+        try:
+            calibration = load_result(path)  # the one checked reading of a result file
+        except InputError as error:
+            raise InputError(f"{option}: {error}") from None
+        T = calibration.T_mount_camera.copy()
+        T[:3, 3] *= LENGTH_UNITS_IN_MM[calibration.length_unit] / LENGTH_UNITS_IN_MM[length_unit]
         return T
     convention, sep, values = text.partition(":")
     if not sep:

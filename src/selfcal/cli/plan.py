@@ -26,6 +26,7 @@ from selfcal.planning.planned import Plan, make_plan
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.options import PIXEL_NOISE_PX
 from selfcal.units import length_to_mm, mm_to_length
+from selfcal.io.output import write_text
 
 #: Parameters printed, with their unit.
 SHOWN = (("fu", "px"), ("fv", "px"), ("skew", "px"), ("u0", "px"), ("v0", "px"), ("rotation_deg", "deg"),
@@ -107,7 +108,7 @@ def _plan_block(plan: Plan, spec: ModelSpec, units: str, robot: RobotNoise | Non
 
 
 def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str, angle_unit: str) -> None:
-    path.write_text(pose_csv_text(names, poses, convention, degrees=angle_unit == "deg"))
+    write_text(path, pose_csv_text(names, poses, convention, degrees=angle_unit == "deg"))
 
 
 @click.command()
@@ -153,7 +154,7 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
                    "(quantities rot, t, fu, fv, u0, v0).")
 @click.option("--max-stations", type=click.IntRange(6, 200), default=40, show_default=True,
               help="With --target-std: the most stations tried.")
-@click.option("--seed", type=int, default=2017, show_default=True, help="Seed of the candidate draws.")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=2017, show_default=True, help="Seed of the candidate draws.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Plan file to write (a selfcal-session/1 file with the poses and a plan block).")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,

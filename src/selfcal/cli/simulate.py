@@ -16,6 +16,7 @@ from selfcal.session import Setup
 from selfcal.sim.fixed_camera import gripper_world
 from selfcal.sim.scenes import FEATURES, SCENES, scene_world, world_of_session
 from selfcal.sim.truth_file import write_simulation
+from selfcal.io.output import write_text
 
 
 @click.command()
@@ -34,7 +35,7 @@ from selfcal.sim.truth_file import write_simulation
               help="Standard deviation of Gaussian noise on each recorded flange position coordinate.")
 @click.option("--depth-offset", type=FiniteFloat(), default=0.0, show_default=True, metavar="MM",
               help="Added to the depth of P1 in the reference view (breaks the paper's equal-depth assumption).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the noise generator.")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True, help="Seed of the noise generator.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
 @click.option("--truth", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -119,6 +120,6 @@ def _write_pose_csv(T_base_flange: np.ndarray, render_dir: Path, images: list[Pa
     """``render_dir/poses.csv``: the recorded flange poses ``(S, 4, 4)`` (the session's length unit) with an
     ``image`` column, as ``selfcal extract --pose-format csv:CONVENTION`` reads them."""
     path = render_dir / "poses.csv"
-    path.write_text(pose_csv_text([Path(p).name for p in images], T_base_flange, convention,
+    write_text(path, pose_csv_text([Path(p).name for p in images], T_base_flange, convention,
                                   degrees=angle_unit == "deg", name_column="image"))
     return path

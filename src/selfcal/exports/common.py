@@ -9,6 +9,7 @@ put at the top of their own tf tree.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -27,6 +28,24 @@ T_OPTICAL_BODY = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0
 
 #: Largest shift in pixels that dropping the skew may cause at the image's edge in a format without skew.
 SKEW_DROP_PX = 0.01
+
+#: ROS's rule for a name (wiki.ros.org/Names), which tf2 frame ids and camera names follow: tokens of letters,
+#: digits and underscores, each starting with a letter, separated by ``/``. Nothing else reaches a file.
+ROS_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*(?:/[A-Za-z][A-Za-z0-9_]*)*")
+
+
+def check_ros_name(value: str, field: str) -> str:
+    """``value`` if it is a ROS name (:data:`ROS_NAME`), else an InputError naming ``field`` and the rule."""
+    if not isinstance(value, str) or not ROS_NAME.fullmatch(value):
+        raise InputError(f"{field}: {value!r} is not a ROS name: letters, digits and _, each part starting with a "
+                         "letter, parts separated by / (for example tool0, camera_color_optical_frame)")
+    return value
+
+
+def one_line(text: str) -> str:
+    """``text`` as one line of printable characters: every line break or other control character (YAML and
+    Python end a comment at \\n, \\r, U+0085, U+2028 and U+2029) written as its escape, e.g. ``\\n``."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))
 
 
 @dataclass(frozen=True)
@@ -55,6 +74,13 @@ class ExportOptions:
     camera_name: str = "camera"
     length_unit: str | None = None
     force: bool = False
+
+    def __post_init__(self):
+        for field, value in (("--parent", self.parent), ("--child", self.child), ("--camera-name", self.camera_name)):
+            if value is not None:
+                check_ros_name(value, field)
+        if self.length_unit is not None and self.length_unit not in LENGTH_UNITS_IN_MM:
+            raise InputError(f"--length-unit: {self.length_unit!r}; use mm or m")
 
     @property
     def parent_frame(self) -> str:
@@ -136,10 +162,13 @@ def describe(calibration: Calibration, options: ExportOptions, length_unit: str 
     if calibration.uncertainty is not None:
         scale = LENGTH_UNITS_IN_MM[calibration.length_unit] / LENGTH_UNITS_IN_MM[length_unit]
         std = calibration.uncertainty.std
-        pixels = ", ".join(f"{name} {value:.3g}" for name, value in std.items()
+        def error(value: float) -> str:
+            return f"{value:.3g}" if np.isfinite(value) else "undetermined"
+
+        pixels = ", ".join(f"{name} {error(value)}" for name, value in std.items()
                            if not name.startswith(("rotation_", "translation_")))
-        rotation = " ".join(f"{std[f'rotation_{a}_deg']:.3g}" for a in "xyz")
-        translation = " ".join(f"{std[f'translation_{a}'] * scale:.3g}" for a in "xyz")
+        rotation = " ".join(error(std[f"rotation_{a}_deg"]) for a in "xyz")
+        translation = " ".join(error(std[f"translation_{a}"] * scale) for a in "xyz")
         lines.append(f"standard errors: {pixels} (pixels; distortion coefficients unitless)")
         lines.append(f"standard errors: hand-eye rotation {rotation} deg (about the optical frame's x y z), "
                      f"translation {translation} {length_unit} (along the {'base frame' if calibration.setup == Setup.EYE_TO_HAND else 'flange'}'s x y z)")
@@ -149,7 +178,8 @@ def describe(calibration: Calibration, options: ExportOptions, length_unit: str 
 
 
 def comment_block(lines: list[str], prefix: str = "# ") -> str:
-    return "".join(f"{prefix}{line}\n" for line in lines)
+    """Lines as comments, each one line (:func:`one_line`): nothing in them can end the comment."""
+    return "".join(f"{prefix}{one_line(line)}\n" for line in lines)
 
 
 def numbers(values, digits: int = 12) -> str:

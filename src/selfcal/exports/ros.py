@@ -6,10 +6,14 @@ MoveIt's hand-eye calibration writes). Lengths in metres, quaternions ``x, y, z,
 
 from __future__ import annotations
 
+import json
+import shlex
+from xml.sax.saxutils import escape
+
 import numpy as np
 
-from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, quaternion_xyzw,
-                                    require_image_size, rpy)
+from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, one_line,
+                                    quaternion_xyzw, require_image_size, rpy)
 from selfcal.result import Calibration
 from selfcal.session import Setup
 
@@ -24,9 +28,9 @@ def _g(value: float) -> str:
     return f"{value:.12g}"
 
 
-def _ros1_arguments(t: list[float], q: list[float], options: ExportOptions) -> str:
+def _ros1_arguments(t: list[float], q: list[float], options: ExportOptions) -> list[str]:
     """tf2_ros' ROS 1 static_transform_publisher arguments: x y z qx qy qz qw parent child."""
-    return " ".join(map(_g, [*t, *q])) + f" {options.parent_frame} {options.child_frame}"
+    return [*map(_g, [*t, *q]), options.parent_frame, options.child_frame]
 
 
 def _ros2_arguments(t: list[float], q: list[float], options: ExportOptions) -> list[str]:
@@ -43,8 +47,9 @@ def _transform_yaml(t: list[float], q: list[float]) -> str:
 
 
 def _xml_comments(lines: list[str]) -> str:
-    """Lines as XML comments (a ``--`` may not stand inside one)."""
-    return "".join(f"<!-- {line.replace('--', '- -')} -->\n" for line in lines)
+    """Lines as XML comments: one line each, no ``--`` inside (XML forbids it there), ``&`` and ``<`` as entities
+    (a comment holds no markup; this keeps a consumer that mishandles comments safe too)."""
+    return "".join(f"<!-- {escape(one_line(line)).replace('--', '- -')} -->\n" for line in lines)
 
 
 def camera_info(calibration: Calibration, options: ExportOptions) -> str:
@@ -67,10 +72,9 @@ def camera_info(calibration: Calibration, options: ExportOptions) -> str:
 
 def tf(calibration: Calibration, options: ExportOptions) -> str:
     t, q = _pose(calibration, options)
-    ros2 = " ".join(_ros2_arguments(t, q, options))
-    return (comment_block(describe(calibration, options)
-                          + ["publish it with", f"  ROS 2: ros2 run tf2_ros static_transform_publisher {ros2}",
-                             f"  ROS 1: rosrun tf2_ros static_transform_publisher {_ros1_arguments(t, q, options)}"])
+    ros2 = shlex.join(["ros2", "run", "tf2_ros", "static_transform_publisher", *_ros2_arguments(t, q, options)])
+    ros1 = shlex.join(["rosrun", "tf2_ros", "static_transform_publisher", *_ros1_arguments(t, q, options)])
+    return (comment_block(describe(calibration, options) + ["publish it with", f"  ROS 2: {ros2}", f"  ROS 1: {ros1}"])
             + f"header:\n  frame_id: {options.parent_frame}\nchild_frame_id: {options.child_frame}\n"
             + _transform_yaml(t, q))
 
@@ -126,7 +130,7 @@ def easy_handeye2(calibration: Calibration, options: ExportOptions) -> str:
 def moveit(calibration: Calibration, options: ExportOptions) -> str:
     """MoveIt 2 calibration's ``camera_pose.launch.py``: a static_transform_publisher node."""
     arguments = _ros2_arguments(*_pose(calibration, options), options)
-    listed = "".join(f"                {a!r},\n".replace("'", '"') for a in arguments)
+    listed = "".join(f"                {json.dumps(a)},\n" for a in arguments)  # Python string literals
     return (f'""" Static transform publisher of a selfcal hand-eye calibration """\n'
             f'""" {"EYE-TO-HAND" if _fixed(calibration) else "EYE-IN-HAND"}: {options.parent_frame} -> '
             f'{options.child_frame} """\n'
@@ -145,6 +149,8 @@ def moveit1(calibration: Calibration, options: ExportOptions) -> str:
     notes = describe(calibration, options) + [
         "The rpy below uses the extrinsic XYZ convention (as in a URDF), radians",
         f'xyz="{" ".join(map(_g, t))}" rpy="{" ".join(map(_g, rpy(T)))}"']
+    node = options.child_frame.replace("/", "_") + "_broadcaster"  # a node name holds no /
+    arguments = escape(" ".join(_ros1_arguments(t, q, options)), {'"': "&quot;"})
     return ("<launch>\n" + _xml_comments(notes)
-            + f'<node pkg="tf2_ros" type="static_transform_publisher" name="{options.child_frame}_broadcaster"\n'
-            + f'      args="{_ros1_arguments(t, q, options)}" />\n</launch>\n')
+            + f'<node pkg="tf2_ros" type="static_transform_publisher" name="{node}"\n'
+            + f'      args="{arguments}" />\n</launch>\n')

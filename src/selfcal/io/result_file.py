@@ -39,13 +39,19 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from selfcal._version import __version__
 from selfcal.errors import InputError
+from selfcal.io.output import write_text
 from selfcal.io.structured import read_structured_file
 from selfcal.records import RecordError
 from selfcal.result import Calibration
+from selfcal.units import LENGTH_UNITS_IN_MM
 
 RESULT_FORMAT = "selfcal-result/1"
+#: The hand-eye parameters every covariance holds.
+HAND_EYE = (*(f"rotation_{a}_deg" for a in "xyz"), *(f"translation_{a}" for a in "xyz"))
 
 
 def file_sha256(path: str | Path) -> str | None:
@@ -66,11 +72,7 @@ def result_to_dict(calibration: Calibration, *, session: str | None = None) -> d
 
 def save_result(calibration: Calibration, path: str | Path, *, session: str | None = None) -> None:
     """Write a ``selfcal-result/1`` JSON file (what ``selfcal solve --json`` prints, indented)."""
-    path = Path(path)
-    try:
-        path.write_text(json.dumps(result_to_dict(calibration, session=session), indent=1) + "\n")
-    except OSError as error:
-        raise InputError(f"{path}: cannot write the result ({error.strerror or error})") from None
+    write_text(path, json.dumps(result_to_dict(calibration, session=session), indent=1) + "\n")
 
 
 def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
@@ -79,16 +81,99 @@ def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise InputError(f"{source}: not a {RESULT_FORMAT} file (format {found!r}); write one with "
                          "'selfcal solve SESSION --json > result.json'")
+    problem = _type_problem(data)
+    if problem is not None:
+        raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {problem[0]!r} must be {problem[1]}; "
+                         "write it anew with 'selfcal solve SESSION --json'")
     try:
         calibration = Calibration.from_dict(data)
     except RecordError as error:
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {error.args[0]!r} must be {error.args[1]}; "
                          "write it anew with 'selfcal solve SESSION --json'") from None
-    except (KeyError, TypeError, ValueError, IndexError) as error:
-        field = error.args[0] if isinstance(error, KeyError) else error
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
+        field = error.args[0] if isinstance(error, KeyError) and error.args else error
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {field!r} is missing or malformed; "
                          "write it anew with 'selfcal solve SESSION --json'") from None
+    problem = result_problem(calibration)
+    if problem is None and not isinstance(data.get("session"), (str, type(None))):
+        problem = ("session", "a path or null")
+    if problem is not None:
+        raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {problem[0]!r} must be {problem[1]}; "
+                         "write it anew with 'selfcal solve SESSION --json'")
     return replace(calibration, session_source=data.get("session"))
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _type_problem(data: dict) -> tuple[str, str] | None:
+    """The first top-level field of a result whose JSON type is wrong, as ``(field, what it must be)``, or None."""
+    mount = "T_base_camera" if data.get("setup") == "eye-to-hand" else "T_flange_camera"
+    intrinsics = data.get("intrinsics")
+    if not isinstance(intrinsics, dict) or not all(_is_number(v) for v in intrinsics.values()):
+        return "intrinsics", "a mapping of fu, fv, skew, u0, v0 to numbers"
+    matrix = data.get(mount)
+    if not (isinstance(matrix, list) and len(matrix) == 4 and all(isinstance(row, list) and len(row) == 4
+                                                                  and all(map(_is_number, row)) for row in matrix)):
+        return mount, "a 4 x 4 matrix (a list of four rows of four numbers)"
+    units = data.get("units")
+    if not isinstance(units, dict) or not all(isinstance(v, str) for v in units.values()):
+        return "units", "{length: mm|m, angle: deg}"
+    for field, kind, what in (("stations", dict, "a mapping of the motion groups to station names"),
+                              ("distortion", (dict, type(None)), "a mapping of coefficients to numbers"),
+                              ("covariance", (dict, type(None)), "{parameters, matrix, condition} or null"),
+                              ("image_size", (list, type(None)), "[width, height]"),
+                              ("verdict_reasons", (list, type(None)), "a list of texts"),
+                              ("warnings", (list, type(None)), "a list of texts")):
+        if not isinstance(data.get(field, None if field != "stations" else {}), kind):
+            return field, what
+    distortion = data.get("distortion") or {}
+    if not all(_is_number(v) or v is None for k, v in distortion.items() if k in ("k1", "k2", "p1", "p2")):
+        return "distortion", "a mapping of coefficients to numbers"
+    size = data.get("image_size")
+    if size is not None and not all(isinstance(v, int) and not isinstance(v, bool) for v in size):
+        return "image_size", "[width, height], two positive whole numbers"
+    return None
+
+
+def result_problem(calibration: Calibration) -> tuple[str, str] | None:
+    """The first field of a read calibration that no calibration can hold, as ``(field, what it must be)``, or None:
+    what every export and the report rely on (finite numbers, a rigid hand-eye transform, positive focal lengths
+    and image size, a known unit, shapes that fit one another)."""
+    intrinsics = calibration.intrinsics
+    values = [intrinsics.fu, intrinsics.fv, intrinsics.skew, intrinsics.u0, intrinsics.v0]
+    if not all(isinstance(v, float) and np.isfinite(v) for v in values):
+        return "intrinsics", "five finite numbers (fu, fv, skew, u0, v0)"
+    if intrinsics.fu <= 0 or intrinsics.fv <= 0:
+        return "intrinsics", "positive focal lengths fu and fv"
+    T = calibration.T_mount_camera
+    mount = f"T_{calibration.mount_frame}_camera"
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return mount, "a 4 x 4 matrix of finite numbers"
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        return mount, "a rigid transform (an orthonormal rotation, last row 0 0 0 1)"
+    if not isinstance(calibration.length_unit, str) or calibration.length_unit not in LENGTH_UNITS_IN_MM:
+        return "units.length", "mm or m"
+    if not np.all(np.isfinite(calibration.distortion.vector)):
+        return "distortion", "finite coefficients"
+    size = calibration.image_size
+    if size is not None and (len(size) != 2 or min(size) <= 0):
+        return "image_size", "[width, height], two positive whole numbers"
+    uncertainty = calibration.uncertainty
+    if uncertainty is not None:
+        names = uncertainty.names
+        if not all(isinstance(n, str) for n in names) or len(set(names)) != len(names) or not set(HAND_EYE) <= set(names):
+            return "covariance", "parameters: unique names, the hand-eye's " + ", ".join(HAND_EYE) + " among them"
+        if uncertainty.covariance.shape != (len(names),) * 2:
+            return "covariance", "a square matrix with a row per parameter"
+    points = calibration.points_scene
+    if points is not None and (points.ndim != 2 or points.shape[1] != 3):
+        return f"points_{calibration.points_frame}", "a position [x, y, z] per point"
+    if not all(isinstance(r, str) for r in calibration.verdict_reasons):
+        return "verdict_reasons", "a list of texts"
+    return None
 
 
 def load_result(path: str | Path) -> Calibration:

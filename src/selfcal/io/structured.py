@@ -9,20 +9,23 @@ from pathlib import Path
 import yaml
 
 from selfcal.errors import InputError
+from selfcal.io.output import write_text
 
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's C parser where available
 
 
 class _StrictLoader(_Loader):
-    """YAML's safe loader that refuses a key given twice in one mapping (plain YAML keeps the last)."""
+    """YAML's safe loader that refuses a key given twice in one mapping (plain YAML keeps the last) and a key that
+    is not text (every key of a selfcal file is a name, as in JSON)."""
 
     def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
-            if not isinstance(key, (str, int, float)):
-                continue
+            if not isinstance(key, str):
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is not text; quote it "
+                                                        f"('{key}') or use a name", key_node.start_mark)
             if key in seen:
                 raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice in one "
                                                         "mapping", key_node.start_mark)
@@ -76,6 +79,8 @@ def read_structured_file(path: str | Path) -> object:
                 ) from None
         except ValueError as error:  # a key twice
             raise InputError(f"{path}: {error}") from None
+        except RecursionError:
+            raise InputError(f"{path}: nested too deeply to be a selfcal file") from None
     try:
         return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a safe loader, see _StrictLoader
     except yaml.YAMLError as error:
@@ -83,14 +88,15 @@ def read_structured_file(path: str | Path) -> object:
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
         problem = getattr(error, "problem", None) or str(error).splitlines()[0]
         raise InputError(f"{path}: not valid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise InputError(f"{path}: nested too deeply to be a selfcal file") from None
 
 
 def write_structured_file(data: object, path: str | Path) -> None:
     """Write ``data`` as JSON (``.json``) or YAML (anything else)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() == ".json":
         text = json.dumps(data, indent=1) + "\n"
     else:
         text = yaml.safe_dump(data, default_flow_style=None, sort_keys=False, width=120)
-    path.write_text(text, encoding="utf-8")
+    write_text(path, text)

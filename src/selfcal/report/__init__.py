@@ -11,6 +11,7 @@ from pathlib import Path
 from selfcal.report.observations import observations_of
 from selfcal.result import Calibration
 from selfcal.session import Session
+from selfcal.io.output import building
 
 
 def write_report(session: Session, calibration: Calibration, folder: str | Path, *, session_dir: Path | None = None,
@@ -33,23 +34,32 @@ def write_report(session: Session, calibration: Calibration, folder: str | Path,
     pathlib.Path
         The page.
     """
+    target = Path(folder)
+    with building(target, ("figures", "overlays", "index.html")) as folder:
+        page = _build(session, calibration, folder, session_dir, plan)
+    return target / page.name
+
+
+def _build(session: Session, calibration: Calibration, folder: Path, session_dir: Path | None,
+           plan: dict | None) -> Path:
+    """The report's entries, written into ``folder``."""
     from selfcal.report import figures as plots
     from selfcal.report.page import render_page
 
-    folder = Path(folder)
     (folder / "figures").mkdir(parents=True, exist_ok=True)
     if session_dir is None:
         session_dir = Path(session.source).parent if session.source else Path(".")
     observations = observations_of(session, calibration)
     drawn = {}
     expected = calibration.fit.pixel_noise_px if calibration.fit else None
-    if calibration.residuals is not None:
-        drawn["stations"] = plots.residual_bars(calibration.residuals.per_station, "RMS residual by station", expected,
-                                                folder / "figures" / "stations.png")
-        drawn["points"] = plots.residual_bars(calibration.residuals.per_point, "RMS residual by point", expected,
-                                              folder / "figures" / "points.png")
-    drawn["scatter"] = plots.residual_scatter(observations, folder / "figures" / "residuals.png")
-    drawn["scene"] = plots.scene_sketch(session, calibration, folder / "figures" / "scene.png")
+    with plots.plain_text():  # station and point names are drawn as the text they are
+        if calibration.residuals is not None:
+            drawn["stations"] = plots.residual_bars(calibration.residuals.per_station, "RMS residual by station",
+                                                    expected, folder / "figures" / "stations.png")
+            drawn["points"] = plots.residual_bars(calibration.residuals.per_point, "RMS residual by point", expected,
+                                                  folder / "figures" / "points.png")
+        drawn["scatter"] = plots.residual_scatter(observations, folder / "figures" / "residuals.png")
+        drawn["scene"] = plots.scene_sketch(session, calibration, folder / "figures" / "scene.png")
     figures = {key: path.relative_to(folder).as_posix() for key, path in drawn.items()}
     overlays, scale, note = {}, 1.0, ""
     if any(station.image for station in session.stations):

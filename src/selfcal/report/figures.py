@@ -3,6 +3,7 @@ the stations, the scene points and the camera on the flange."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -16,8 +17,15 @@ from selfcal.result import Calibration  # noqa: E402
 from selfcal.session import Session, Setup  # noqa: E402
 
 
+def plain_text():
+    """A context in which every label is drawn as the text it is: names like ``$x$`` are not TeX (mathtext)."""
+    return matplotlib.rc_context({"text.parse_math": False, "text.usetex": False})
+
+
 def _save(figure, path: Path) -> Path:
-    figure.tight_layout()
+    with warnings.catch_warnings():  # long labels: the layout does what it can, the user has nothing to fix
+        warnings.simplefilter("ignore", UserWarning)
+        figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)
     return path

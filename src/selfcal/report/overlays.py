@@ -3,6 +3,7 @@ the calibration puts them (red crosses) and the residual vectors scaled up so th
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 
 import cv2
@@ -13,6 +14,8 @@ from selfcal.session import Session
 
 #: The largest residual is drawn this long, in pixels of the image (at least its true length).
 LONGEST_ARROW_PX = 40.0
+#: Points beyond this many pixels from the image origin are not drawn (OpenCV draws in 32-bit coordinates).
+DRAWABLE_PX = 1e5
 
 
 def arrow_scale(observations: Observations) -> float:
@@ -31,24 +34,31 @@ def write_overlays(session: Session, observations: Observations, session_dir: Pa
     for s, station in enumerate(session.stations):
         if station.image is None:
             continue
-        image = cv2.imread(str(session_dir / station.image), cv2.IMREAD_COLOR)
+        try:
+            image = cv2.imread(str(session_dir / station.image), cv2.IMREAD_COLOR)
+        except cv2.error:  # more pixels than OpenCV decodes: left out as an unreadable image is
+            image = None
         if image is None:
             continue
         thick = max(2, int(round(max(image.shape[:2]) / 600)))
         for m in np.flatnonzero(observations.station == s):
             observed, predicted = observations.observed[m], observations.predicted[m]
+            if not np.all(np.abs(observed) < DRAWABLE_PX):  # far outside any image: nothing to draw
+                continue
             u, v = (int(round(c)) for c in observed)
             colour = (40, 40, 230) if observations.left_out[m] else (60, 200, 60)
             cv2.circle(image, (u, v), 7 * thick, colour, thick, cv2.LINE_AA)
-            if np.all(np.isfinite(predicted)):
-                tip = observed + scale * (predicted - observed)
+            if np.all(np.abs(predicted) < DRAWABLE_PX):
+                tip = np.clip(observed + scale * (predicted - observed), -DRAWABLE_PX, DRAWABLE_PX)
                 cv2.arrowedLine(image, (u, v), (int(round(tip[0])), int(round(tip[1]))), (0, 200, 255), thick,
                                 cv2.LINE_AA, tipLength=0.25)
                 cv2.drawMarker(image, (int(round(predicted[0])), int(round(predicted[1]))), (40, 40, 230),
                                cv2.MARKER_CROSS, 10 * thick, thick)
             cv2.putText(image, session.point_names[observations.point[m]], (u + 9 * thick, v - 9 * thick),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.45 * thick, colour, thick, cv2.LINE_AA)
-        name = f"{len(written):03d}-{''.join(c if c.isalnum() else '_' for c in station.name)}.jpg"
-        cv2.imwrite(str(folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 85])
+        # a file name of letters, digits and _, bounded (a file system allows 255 bytes)
+        name = f"{len(written):03d}-{''.join(c if c.isascii() and c.isalnum() else '_' for c in station.name)[:64]}.jpg"
+        if not cv2.imwrite(str(folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 85]):
+            raise OSError(errno.EIO, "OpenCV could not write the overlay", str(folder / name))
         written[station.name] = name
     return written

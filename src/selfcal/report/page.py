@@ -50,7 +50,9 @@ def _table(header: list[str], rows: list[list], numeric_from: int = 1) -> str:
 
 
 def _g(value, digits: int = 4) -> str:
-    return "-" if value is None or not np.isfinite(value) else f"{value:.{digits}g}"
+    """A number for the page; "-" for a missing or non-finite one, or anything that is not a number."""
+    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    return f"{value:.{digits}g}" if real and np.isfinite(value) else "-"
 
 
 def _parameters(calibration: Calibration, unit: str) -> str:
@@ -74,7 +76,7 @@ def _parameters(calibration: Calibration, unit: str) -> str:
 
 
 def _plan(plan: dict | None, calibration: Calibration) -> str:
-    if not plan or not plan.get("predicted_std") or calibration.uncertainty is None:
+    if not isinstance(plan, dict) or not isinstance(plan.get("predicted_std"), dict) or calibration.uncertainty is None:
         return ""
     achieved = dict(calibration.uncertainty.std)
     achieved["rotation_deg"] = calibration.uncertainty.rotation_std_deg
@@ -82,7 +84,7 @@ def _plan(plan: dict | None, calibration: Calibration) -> str:
     rows = [[name, _g(value, 3), _g(achieved.get(name), 3)] for name, value in plan["predicted_std"].items()
             if name in achieved]
     return ("<h2>Planned against achieved</h2><p>The session came from <code>selfcal plan</code>: the standard errors "
-            f"it predicted at {plan.get('pixel_noise_px', '?')} px beside those of this calibration.</p>"
+            f"it predicted at {_e(plan.get('pixel_noise_px', '?'))} px beside those of this calibration.</p>"
             + _table(["parameter", "predicted", "achieved"], rows))
 
 

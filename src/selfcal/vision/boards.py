@@ -13,6 +13,7 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.vision.points import CrossDetector
+from selfcal.vision.image_files import read_image
 
 
 @dataclass(frozen=True)
@@ -155,10 +156,7 @@ def detect_in_files(paths, board: BoardSpec, reference: int = 0) -> np.ndarray:
     detector = BoardDetector(board)
     images = []
     for path in paths:
-        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        if image is None:
-            raise InputError(f"{path}: cannot read the image")
-        images.append(image)
+        images.append(read_image(path))
     corners = np.array([detector.detect(image) for image in images])
     if board.kind == "chessboard":
         corners = orient_chessboards(corners, reference, board.cols, board.rows)

@@ -40,6 +40,7 @@ from selfcal.vision.feature_tracking import DEFAULT_COUNT, FeatureTracker
 from selfcal.vision.masks import load_mask
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.status import TrackStatus
+from selfcal.vision.image_files import read_image
 from selfcal.vision.tracking import (CandidateMatcher, PointTracker, TemplateMatcher, Tracker, Tracks, TrackingInput,
                                      parse_points_spec)
 
@@ -80,10 +81,7 @@ class Extraction:
 
 def load_gray(path: Path) -> np.ndarray:
     """An image file as 8-bit gray."""
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise InputError(f"{path}: cannot read the image (missing file or not an image)")
-    return image
+    return read_image(path)
 
 
 def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector: str,

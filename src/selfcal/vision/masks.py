@@ -17,8 +17,11 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file
+from selfcal.vision.image_files import read_image
 
 STRUCTURED_SUFFIXES = (".json", ".yaml", ".yml")
+#: The farthest a mask polygon's vertex may lie from the image origin, in pixels.
+MASK_LIMIT_PX = 1e6
 
 
 def load_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
@@ -38,11 +41,12 @@ def load_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
                 vertices = np.zeros((0, 0))
             if vertices.ndim != 2 or vertices.shape[1] != 2 or len(vertices) < 3 or not np.all(np.isfinite(vertices)):
                 raise InputError(f"{path}: exclude_px[{i}] must be three or more finite [u, v] pixel pairs")
+            if np.abs(vertices).max() > MASK_LIMIT_PX:  # OpenCV fills polygons in 32-bit coordinates
+                raise InputError(f"{path}: exclude_px[{i}] has a vertex beyond {MASK_LIMIT_PX:.0e} px; keep the "
+                                 "polygon near the image")
             cv2.fillPoly(mask, [np.round(vertices).astype(np.int32)], 0)
         return mask
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise InputError(f"{path}: cannot read the mask (an image, or a .json/.yaml file of polygons)")
+    image = read_image(path, what="the mask (an image, or a .json/.yaml file of polygons)")
     if image.shape != (height, width):
         raise InputError(f"{path}: the mask is {image.shape[1]} x {image.shape[0]}, the images {width} x {height}")
     return np.where(image > 0, 255, 0).astype(np.uint8)
