@@ -61,6 +61,9 @@ class DistortionModel(StrEnum):
 
 #: OpenCV's first four distortion coefficients, in its order.
 COEFFICIENT_NAMES = ("k1", "k2", "p1", "p2")
+#: No camera has a focal length, principal point or image side beyond this many pixels: a larger number is a
+#: mistake (or an attack), refused where it is read.
+MAX_PIXELS = 1e7
 
 
 @dataclass(frozen=True)

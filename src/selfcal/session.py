@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from selfcal._compat import StrEnum
+from selfcal.camera import MAX_PIXELS
 from selfcal.errors import InputError
 from selfcal.geometry import MATRIX_ORTHONORMALITY_TOLERANCE, invert_transform
 from selfcal.units import LENGTH_UNITS_IN_MM
@@ -228,9 +229,10 @@ class Session:
         if length_unit not in LENGTH_UNITS_IN_MM:
             raise fail(f"length_unit is {length_unit!r}; use one of {', '.join(LENGTH_UNITS_IN_MM)}")
         size = tuple(image_size) if isinstance(image_size, (list, tuple)) else ()
-        if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > 0
-                                     for v in size):
-            raise fail(f"image_size must be [width, height] in whole pixels, got {image_size!r}")
+        if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                                     and 0 < v <= MAX_PIXELS for v in size):
+            raise fail(f"image_size must be [width, height] in whole pixels (at most {MAX_PIXELS:.0e}), got "
+                       f"{image_size!r}")
         reference = names[0] if reference is None else reference
         if not isinstance(reference, str) or reference not in names:
             raise fail(f"reference {reference!r} is not a station; the stations are {', '.join(names[:8])}"

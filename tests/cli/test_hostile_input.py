@@ -37,6 +37,10 @@ CASES = {
     "a key given twice": (session_text(extra="image_size: [640, 480]\n"), "'image_size' is given twice"),
     "a control character in a name": (session_text(name='"s\\u0007"'), "control character"),
     "a number as a key": (session_text(extra="1: a\n"), "the key 1 is not text; quote it"),
+    "an integer of 5000 digits": (session_text(pose="[6" + "0" * 5000 + ", 0, 800, 0, 0.7071068, 0.7071068, 0]"),
+                                  "a number of thousands of digits"),
+    "an image of 1e30 pixels": (session_text().replace("[1000, 1000]", "[1000000000000000000000000000000, 1000]"),
+                                "image_size must be [width, height] in whole pixels (at most 1e+07)"),
     "nested 100 000 deep": ("format: " + "[" * 100000 + "]" * 100000 + "\n", "nest"),
 }
 
@@ -110,6 +114,7 @@ def test_an_unwritable_output_is_exit_2_naming_it(tmp_path):
     ("T_flange_camera", [["a"] * 4] * 4, "'T_flange_camera' must be a 4 x 4 matrix"),
     ("T_flange_camera", [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "must be a rigid transform"),
     ("units", "mm", "'units' must be"),
+    ("intrinsics", {"fu": 1e308, "fv": 800.0, "skew": 0.0, "u0": 500.0, "v0": 500.0}, "must be pixels of a camera"),
 ])
 def test_a_malformed_prior_file_is_named(tmp_path, field, value, message):
     session = tmp_path / "rich.yaml"
@@ -121,6 +126,9 @@ def test_a_malformed_prior_file_is_named(tmp_path, field, value, message):
     prior.write_text(json.dumps(result))
     code, _, err = run("solve", session, "--prior-mount", prior, "--prior-intrinsics", "800,800,500,500")
     assert code == 2 and f"--prior-mount: {prior}" in err and message in err and len(err.strip().splitlines()) == 1
+    code, _, err = run("solve", session, "--prior-mount", "xyz_rotvec:0,0,0,0,0,0", "--prior-intrinsics",
+                       "1e300,1e300,500,500")
+    assert code == 2 and "--prior-intrinsics: '1e300,1e300,500,500' is beyond any camera" in err
 
 
 def test_simulate_refuses_a_nan_noise(tmp_path):

@@ -75,6 +75,11 @@ def test_a_malformed_result_is_exported_sanely_or_refused_in_one_line(tmp_path, 
     (("units", "length"), "inch", "units.length"),
     (("image_size",), [0, 0], "image_size"),
     (("session",), ["a"], "session"),
+    (("intrinsics", "fu"), 1e308, "intrinsics"),
+    (("method",), "refined\nfoo: bar", "method"),
+    (("setup",), "eye-on-head", "setup"),
+    (("verdict",), 5, "verdict"),
+    (("distortion", "model"), "k9", "distortion.model"),
 ])
 def test_the_field_a_result_gets_wrong_is_named(tmp_path, path, value, field):
     file = tmp_path / "result.json"

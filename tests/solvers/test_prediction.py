@@ -172,6 +172,11 @@ def test_validate_refuses_what_it_cannot_check(tmp_path):
     write_session(fixed, tmp_path / "fixed.yaml")
     code, _, err = run_cli("validate", "--calibration", tmp_path / "stored.json", tmp_path / "fixed.yaml")
     assert code == 2 and "the calibration is eye-in-hand, the session eye-to-hand" in err, err
+    failed = json.loads((tmp_path / "stored.json").read_text())
+    failed["verdict"], failed["verdict_reasons"] = "failed", ["the image residuals are 16 times the expected noise"]
+    (tmp_path / "failed.json").write_text(json.dumps(failed))
+    code, _, err = run_cli("validate", "--calibration", tmp_path / "failed.json", tmp_path / "rich.yaml")
+    assert code == 2 and "the stored calibration's verdict is failed (the image residuals" in err, err
 
 
 def test_a_wrong_quaternion_order_fails_and_the_right_one_is_named(tmp_path):

@@ -17,6 +17,7 @@ import numpy as np
 
 from selfcal.errors import InputError, SelfcalError
 from selfcal.geometry import parse_pose_convention, pose_to_transform
+from selfcal.camera import MAX_PIXELS
 from selfcal.io.result_file import load_result
 from selfcal.camera import DistortionModel
 from selfcal.motions import ORIENTATION_TOLERANCE_DEG, POSITION_TOLERANCE_MM, Tolerances
@@ -42,6 +43,8 @@ def parse_prior_intrinsics(text: str, option: str = "--prior-intrinsics") -> np.
     fu, fv, u0, v0 = parse_numbers(text, 4, option)
     if fu <= 0 or fv <= 0:
         raise InputError(f"{option}: focal lengths must be positive, got fu={fu}, fv={fv}")
+    if max(fu, fv, abs(u0), abs(v0)) > MAX_PIXELS:
+        raise InputError(f"{option}: {text!r} is beyond any camera (at most {MAX_PIXELS:.0e} px)")
     return np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
 
 
@@ -62,8 +65,9 @@ def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str 
     if not sep:
         raise InputError(f"{option}: {text!r} is neither {'a result file nor ' if result_file else ''}"
                          "CONVENTION:v1,v2,... (for example xyz_rotvec:57.7,-33.9,-42.3,0.1,0.5,90.6)")
+    numbers = parse_numbers(values, None, option)  # its errors name the option already
     try:
-        return pose_to_transform(parse_numbers(values, None, option), convention, degrees=angle_unit == "deg")
+        return pose_to_transform(numbers, convention, degrees=angle_unit == "deg")
     except InputError as error:
         raise InputError(f"{option}: {error}") from None
 

@@ -76,6 +76,9 @@ def validate(session_path, result_path, as_json, settings):
 
 def _check_stored(result_path: str, session_path: str, session, pixel_noise_px: float, as_json: bool) -> None:
     stored = load_result(result_path)
+    if stored.verdict == Verdict.FAILED:
+        raise InputError(f"{result_path}: the stored calibration's verdict is failed "
+                         f"({'; '.join(stored.verdict_reasons) or 'see selfcal solve'}): it predicts nothing to check")
     found = check_drift(stored, session, pixel_noise_px=pixel_noise_px)
     if as_json:
         click.echo(json.dumps({"format": "selfcal-drift/1", "calibration": str(result_path), "session": str(session_path),

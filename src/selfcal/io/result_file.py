@@ -46,10 +46,17 @@ from selfcal.errors import InputError
 from selfcal.io.output import write_text
 from selfcal.io.structured import read_structured_file
 from selfcal.records import RecordError
-from selfcal.result import Calibration
+from selfcal.camera import MAX_PIXELS, DistortionModel
+from selfcal.result import Calibration, Method, Verdict
+from selfcal.session import Setup
 from selfcal.units import LENGTH_UNITS_IN_MM
 
 RESULT_FORMAT = "selfcal-result/1"
+#: Distortion coefficients beyond this are no lens's.
+MAX_DISTORTION = 1e6
+#: The fields whose value is one of a list of names, and the names.
+CHOICES = {"method": [m.value for m in Method], "setup": [v.value for v in Setup],
+           "verdict": [v.value for v in Verdict]}
 #: The hand-eye parameters every covariance holds.
 HAND_EYE = (*(f"rotation_{a}_deg" for a in "xyz"), *(f"translation_{a}" for a in "xyz"))
 
@@ -128,7 +135,12 @@ def _type_problem(data: dict) -> tuple[str, str] | None:
                               ("warnings", (list, type(None)), "a list of texts")):
         if not isinstance(data.get(field, None if field != "stations" else {}), kind):
             return field, what
+    for field, names in CHOICES.items():
+        if field in data and not (data[field] is None and field == "verdict") and data[field] not in names:
+            return field, " or ".join(names)
     distortion = data.get("distortion") or {}
+    if distortion.get("model", "none") not in [m.value for m in DistortionModel]:
+        return "distortion.model", " or ".join(m.value for m in DistortionModel)
     if not all(_is_number(v) or v is None for k, v in distortion.items() if k in ("k1", "k2", "p1", "p2")):
         return "distortion", "a mapping of coefficients to numbers"
     size = data.get("image_size")
@@ -147,6 +159,8 @@ def result_problem(calibration: Calibration) -> tuple[str, str] | None:
         return "intrinsics", "five finite numbers (fu, fv, skew, u0, v0)"
     if intrinsics.fu <= 0 or intrinsics.fv <= 0:
         return "intrinsics", "positive focal lengths fu and fv"
+    if max(map(abs, values)) > MAX_PIXELS:
+        return "intrinsics", f"pixels of a camera (at most {MAX_PIXELS:.0e})"
     T = calibration.T_mount_camera
     mount = f"T_{calibration.mount_frame}_camera"
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -156,8 +170,8 @@ def result_problem(calibration: Calibration) -> tuple[str, str] | None:
         return mount, "a rigid transform (an orthonormal rotation, last row 0 0 0 1)"
     if not isinstance(calibration.length_unit, str) or calibration.length_unit not in LENGTH_UNITS_IN_MM:
         return "units.length", "mm or m"
-    if not np.all(np.isfinite(calibration.distortion.vector)):
-        return "distortion", "finite coefficients"
+    if not np.all(np.abs(calibration.distortion.vector) < MAX_DISTORTION):
+        return "distortion", f"finite coefficients (below {MAX_DISTORTION:.0e})"
     size = calibration.image_size
     if size is not None and (len(size) != 2 or min(size) <= 0):
         return "image_size", "[width, height], two positive whole numbers"

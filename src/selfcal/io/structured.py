@@ -49,6 +49,13 @@ def _unique_keys(pairs: list[tuple]) -> dict:
     return dict(pairs)
 
 
+def _value_error(error: ValueError) -> str:
+    """What a parser's ValueError says, for people: Python refuses integers of more than 4300 digits."""
+    if "integer string conversion" in str(error):
+        return "a number of thousands of digits; write numbers as a controller does"
+    return str(error)
+
+
 def read_structured_file(path: str | Path) -> object:
     """Parse a JSON or YAML file (by suffix; anything else is tried as JSON, then YAML).
 
@@ -77,8 +84,8 @@ def read_structured_file(path: str | Path) -> object:
                 raise InputError(
                     f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})"
                 ) from None
-        except ValueError as error:  # a key twice
-            raise InputError(f"{path}: {error}") from None
+        except ValueError as error:  # a key twice, or an integer of thousands of digits
+            raise InputError(f"{path}: {_value_error(error)}") from None
         except RecursionError:
             raise InputError(f"{path}: nested too deeply to be a selfcal file") from None
     try:
@@ -90,6 +97,8 @@ def read_structured_file(path: str | Path) -> object:
         raise InputError(f"{path}: not valid YAML{where}: {problem}") from None
     except RecursionError:
         raise InputError(f"{path}: nested too deeply to be a selfcal file") from None
+    except ValueError as error:
+        raise InputError(f"{path}: {_value_error(error)}") from None
 
 
 def write_structured_file(data: object, path: str | Path) -> None:
