@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from dataclasses import replace
@@ -13,6 +12,7 @@ import numpy as np
 
 from selfcal.cli.options import POSITIVE, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
+from selfcal.io.output import swap_in
 from selfcal.io.pose_files import pair_images_with_poses
 from selfcal.io.session_file import write_session
 
@@ -170,20 +170,9 @@ def _bag_images(out: Path) -> Path:
 
 
 def _images_in_place(extraction, images: list[Path], staging: Path, final: Path):
-    """Swap the folder of images written to ``staging`` in as ``final`` (the previous one removed after the swap),
-    and point the extraction's session at them."""
-    retired = final.with_name(f".{final.name}.replaced") if final.exists() else None
-    try:
-        if retired is not None:
-            shutil.rmtree(retired, ignore_errors=True)
-            os.rename(final, retired)
-        os.rename(staging, final)
-    except OSError as error:
-        if retired is not None and not final.exists():
-            os.rename(retired, final)
-        raise InputError(f"{final}: cannot write the images ({error.strerror or error})") from None
-    if retired is not None:
-        shutil.rmtree(retired, ignore_errors=True)
+    """Swap the folder of images written to ``staging`` in as ``final`` (:func:`~selfcal.io.output.swap_in`) and
+    point the extraction's session at them."""
+    swap_in(staging, final)
     session = extraction.session  # its image paths are relative to its folder, which holds both
     prefix = f"{staging.name}/"
     stations = tuple(replace(s, image=f"{final.name}/{s.image[len(prefix):]}")

@@ -59,6 +59,32 @@ def write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -> Path:
     return path
 
 
+def swap_in(new: Path, target: Path) -> None:
+    """Put ``new`` (a file or a folder, beside ``target``) in ``target``'s place; the previous ``target`` is removed
+    only once ``new`` stands there, and stays as it was if the swap fails. A file replaces a file atomically
+    (``os.replace``); a folder is renamed over after the old one is moved aside. Without ``new``, ``target`` goes
+    (an entry a new build has not)."""
+    if not new.exists():
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        elif target.exists() or target.is_symlink():
+            target.unlink()
+        return
+    if not (target.is_dir() and not target.is_symlink()):
+        os.replace(new, target)
+        return
+    retired = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.replaced-"))
+    try:
+        os.rename(target, retired / target.name)
+        try:
+            os.rename(new, target)
+        except OSError:
+            os.rename(retired / target.name, target)
+            raise
+    finally:
+        shutil.rmtree(retired, ignore_errors=True)
+
+
 @contextmanager
 def building(folder: str | Path, entries: tuple[str, ...]) -> Iterator[Path]:
     """Build the ``entries`` (files or folders, the last one the one that refers to the others, e.g. a page) of
@@ -73,16 +99,8 @@ def building(folder: str | Path, entries: tuple[str, ...]) -> Iterator[Path]:
         raise InputError(f"{folder}: cannot write the folder ({error.strerror or error})") from None
     try:
         yield staging
-        retired = Path(tempfile.mkdtemp(dir=folder, prefix=".replaced-"))
         for name in entries:
-            new, old = staging / name, folder / name
-            if old.is_dir() and not old.is_symlink():
-                os.rename(old, retired / name)
-            if new.exists():
-                os.replace(new, old)
-            elif old.exists() or old.is_symlink():
-                os.replace(old, retired / name)  # an entry this build has not (overlays of a session without images)
-        shutil.rmtree(retired, ignore_errors=True)
+            swap_in(staging / name, folder / name)
     except OSError as error:
         raise InputError(f"{folder}: cannot write the folder ({error.strerror or error})") from None
     finally:
