@@ -18,6 +18,10 @@ class InputError(SelfcalError, ValueError):
     """Malformed or inconsistent input: a file, a field, a value."""
 
 
+class InputWarning(UserWarning):
+    """Input taken with a repair the user should know of (the command line prints it as one line)."""
+
+
 class DegenerateError(SelfcalError):
     """The motions or points cannot determine the calibration (the problem is singular)."""
 

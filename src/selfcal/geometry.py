@@ -9,12 +9,13 @@ pose convention to the vendors and tools that use it.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from selfcal.errors import InputError
+from selfcal.errors import InputError, InputWarning
 
 #: Vendor pose formats and the generic convention each one is (see docs/conventions.md for sources).
 VENDOR_ALIASES: dict[str, str] = {
@@ -30,8 +31,14 @@ BASIC_CONVENTIONS: tuple[str, ...] = ("matrix", "xyz_quat_wxyz", "xyz_quat_xyzw"
 #: How far a quaternion's norm may be from 1 (printed quaternions are rounded) before it is refused.
 QUATERNION_NORM_TOLERANCE = 1e-3
 
-#: How far ``R.T @ R`` may be from the identity before a written rotation matrix is refused.
+#: How far ``R.T @ R`` may be from the identity for a written rotation matrix to be taken as it is; beyond it (a
+#: matrix printed with five or six digits) it is replaced by the nearest rotation, with a warning.
 MATRIX_ORTHONORMALITY_TOLERANCE = 1e-5
+#: Beyond this a written rotation matrix is refused: not a rounded rotation but a wrong one.
+MATRIX_REPAIR_TOLERANCE = 1e-2
+
+#: The modifier ending a convention name when the poses are written the other way round, ``T_flange_base``.
+INVERSE_SUFFIX = ":inverse"
 
 #: Largest magnitude accepted in a pose's rotation part (an angle in degrees or radians, a quaternion).
 MAX_POSE_ANGLE = 1e6
@@ -51,11 +58,14 @@ class PoseConvention:
         ``"matrix"``, ``"quat_wxyz"``, ``"quat_xyzw"``, ``"rotvec"`` or ``"euler"``.
     euler_seq : str or None
         The scipy Euler sequence for ``kind == "euler"`` (uppercase: rotating axes; lowercase: fixed axes).
+    inverse : bool
+        The numbers are the inverse pose, ``T_flange_base`` (the name ends in ``:inverse``).
     """
 
     name: str
     kind: str
     euler_seq: str | None = None
+    inverse: bool = False
 
     @property
     def size(self) -> int:
@@ -75,7 +85,8 @@ def parse_pose_convention(name: str) -> PoseConvention:
     ----------
     name : str
         ``matrix``, ``xyz_quat_wxyz``, ``xyz_quat_xyzw``, ``xyz_rotvec``, ``xyz_euler_<seq>`` or a
-        vendor alias (``kuka_abc``, ``fanuc_wpr``, ``abb_quat``, ``ur_rotvec``).
+        vendor alias (``kuka_abc``, ``fanuc_wpr``, ``abb_quat``, ``ur_rotvec``), optionally followed by
+        ``:inverse`` when the poses are written as ``T_flange_base``.
 
     Raises
     ------
@@ -84,13 +95,15 @@ def parse_pose_convention(name: str) -> PoseConvention:
     """
     if not isinstance(name, str):
         raise InputError(f"pose convention must be a string, got {name!r}")
-    generic = VENDOR_ALIASES.get(name, name)
+    base = name[:-len(INVERSE_SUFFIX)] if name.endswith(INVERSE_SUFFIX) else name
+    inverse = base != name
+    generic = VENDOR_ALIASES.get(base, base)
     if generic == "matrix":
-        return PoseConvention(name, "matrix")
+        return PoseConvention(name, "matrix", inverse=inverse)
     if generic in ("xyz_quat_wxyz", "xyz_quat_xyzw"):
-        return PoseConvention(name, generic[4:])
+        return PoseConvention(name, generic[4:], inverse=inverse)
     if generic == "xyz_rotvec":
-        return PoseConvention(name, "rotvec")
+        return PoseConvention(name, "rotvec", inverse=inverse)
     match = _EULER_PATTERN.match(generic)
     if match:
         seq = match.group(1)
@@ -99,9 +112,10 @@ def parse_pose_convention(name: str) -> PoseConvention:
                 f"pose convention {name!r}: Euler sequence {seq!r} must be three axes, all lowercase "
                 "(fixed axes) or all uppercase (rotating axes), with no axis twice in a row"
             )
-        return PoseConvention(name, "euler", seq)
+        return PoseConvention(name, "euler", seq, inverse)
     known = ", ".join([*BASIC_CONVENTIONS, "xyz_euler_<seq>", *VENDOR_ALIASES])
-    raise InputError(f"unknown pose convention {name!r}; use one of: {known}")
+    raise InputError(f"unknown pose convention {name!r}; use one of: {known} (each optionally followed by "
+                     f"{INVERSE_SUFFIX} for poses written as T_flange_base)")
 
 
 def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -164,17 +178,30 @@ def rotation_difference_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> f
     return rotation_angle_deg(np.asarray(rotation_a).T @ np.asarray(rotation_b))
 
 
-def _checked_rotation_from_matrix(matrix: np.ndarray) -> Rotation:
+def _checked_rotation_from_matrix(matrix: np.ndarray, repairs: list[float] | None) -> Rotation:
     R = matrix[:3, :3]
-    if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+    if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
         raise InputError(f"the last row of a 4x4 pose must be [0, 0, 0, 1], got {matrix[3].tolist()}")
     error = np.abs(R.T @ R - np.eye(3)).max()
-    if error > MATRIX_ORTHONORMALITY_TOLERANCE or np.linalg.det(R) < 0:
+    if error > MATRIX_REPAIR_TOLERANCE or np.linalg.det(R) < 0:
         raise InputError(
             f"the upper-left 3x3 block is not a rotation matrix (|R^T R - I| = {error:.2g}, "
             f"det = {np.linalg.det(R):.4g}); write a proper rotation, row-major"
         )
-    return Rotation.from_matrix(R)
+    rotation = Rotation.from_matrix(R)  # the nearest rotation
+    if error > MATRIX_ORTHONORMALITY_TOLERANCE:
+        change = float(np.abs(rotation.as_matrix() - R).max())
+        if repairs is None:
+            warnings.warn(repaired_rotations_message(1, change), InputWarning, stacklevel=3)
+        else:
+            repairs.append(change)
+    return rotation
+
+
+def repaired_rotations_message(count: int, largest_change: float) -> str:
+    """The warning for ``count`` written rotation matrices replaced by the nearest rotation."""
+    return (f"{count} rotation {'matrix' if count == 1 else 'matrices'} not quite orthonormal (printed with few "
+            f"digits?) replaced by the nearest rotation; entries changed by up to {largest_change:.2g}")
 
 
 def _checked_quaternion(q: np.ndarray) -> np.ndarray:
@@ -189,7 +216,8 @@ def _checked_quaternion(q: np.ndarray) -> np.ndarray:
     return q / norm
 
 
-def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool) -> np.ndarray:
+def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool,
+                      repairs: list[float] | None = None) -> np.ndarray:
     """Convert one written pose to a 4x4 transform.
 
     Parameters
@@ -200,11 +228,16 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
         How the pose is written.
     degrees : bool
         Whether Euler angles and rotation vectors are in degrees (else radians).
+    repairs : list of float, optional
+        Where a rotation matrix that is not quite orthonormal (|R^T R - I| between
+        :data:`MATRIX_ORTHONORMALITY_TOLERANCE` and :data:`MATRIX_REPAIR_TOLERANCE`) is replaced by the nearest
+        rotation, the largest change of an entry is appended here (for one warning per file); without it, each
+        such pose warns (:class:`~selfcal.errors.InputWarning`).
 
     Returns
     -------
     numpy.ndarray, shape (4, 4)
-        The transform; translation in the same length unit as ``values``.
+        ``T_base_flange`` (inverted when the convention is ``:inverse``); translation in the unit of ``values``.
 
     Raises
     ------
@@ -235,7 +268,7 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
                          "not an angle nor a quaternion; check the pose convention and the angle unit")
     if convention.kind == "matrix":
         matrix = values.reshape(4, 4)
-        rotation = _checked_rotation_from_matrix(matrix)
+        rotation = _checked_rotation_from_matrix(matrix, repairs)
         translation = matrix[:3, 3]
     else:
         translation = values[:3]
@@ -248,7 +281,8 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
             rotation = Rotation.from_rotvec(rest, degrees=degrees)
         else:
             rotation = Rotation.from_euler(convention.euler_seq, rest, degrees=degrees)
-    return make_transform(rotation.as_matrix(), translation)
+    T = make_transform(rotation.as_matrix(), translation)
+    return invert_transform(T) if convention.inverse else T
 
 
 def transform_to_pose(T: np.ndarray, convention: PoseConvention | str, *, degrees: bool) -> list[float]:
@@ -259,6 +293,8 @@ def transform_to_pose(T: np.ndarray, convention: PoseConvention | str, *, degree
     if isinstance(convention, str):
         convention = parse_pose_convention(convention)
     T = np.asarray(T, dtype=float)
+    if convention.inverse:
+        T = invert_transform(T)
     if convention.kind == "matrix":
         return T.reshape(16).tolist()
     rotation = Rotation.from_matrix(T[:3, :3])

@@ -49,7 +49,7 @@ def test_the_plan_is_a_session_to_fill_in_with_its_prediction_and_a_csv_for_the_
     data = yaml.safe_load(path.read_text())
     assert data["pose_convention"] == "kuka_abc"
     poses, names = read_pose_csv(path.parent / "poses.csv", "kuka_abc", degrees=True)
-    assert names is None and np.allclose(poses, session.T_base_flange, atol=1e-6)
+    assert names == list(session.names) and np.allclose(poses, session.T_base_flange, atol=1e-6)  # the station column
     code, _, err = run("solve", path)
     assert code == 2 and "no station has an image point" in err and "simulate --plan" in err
 

@@ -193,7 +193,7 @@ def test_a_wrong_quaternion_order_fails_and_the_right_one_is_named(tmp_path):
 
 
 @pytest.mark.parametrize("mistake, named", [
-    ("inverse", "as T_flange_base, the inverse of T_base_flange"),
+    ("inverse", "as T_flange_base, the inverse of T_base_flange: set pose_convention: xyz_quat_wxyz:inverse"),
     ("radians", "with the angles in deg: set units.angle: deg"),
     ("euler", "as xyz_euler_xyz: set pose_convention: xyz_euler_xyz"),
 ])

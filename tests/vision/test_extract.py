@@ -177,3 +177,50 @@ def test_counts_and_units_must_match(rendered, tmp_path):
     np.savetxt(tmp_path / "poses.txt", WORLD.T_base_flange.reshape(len(paths), 16))
     code, _, stderr = run(*common)
     assert code == 2 and "--units" in stderr
+
+
+def test_per_image_pose_files_inverted_and_column_major_with_a_folder_of_images(rendered, tmp_path):
+    from selfcal.geometry import invert_transform
+    from selfcal.io.session_file import load_session
+
+    feature, folder, paths = rendered
+    (tmp_path / "poses").mkdir()
+    for path, T in zip(paths, invert_transform(WORLD.T_base_flange)):  # T_flange_base, as some tools store it
+        np.savetxt(tmp_path / "poses" / f"{path.stem}.txt", T.T.reshape(1, 16))
+    detector = "circles" if feature == "rings" else "crosses"
+    out = tmp_path / "s.json"
+    code, stdout, stderr = run("extract", "--images", folder, "--poses", tmp_path / "poses" / "*.txt",
+                               "--pose-format", "colmajor4x4:inverse", "--units", "mm", "--detector", detector,
+                               "--points", "auto:6", "--out", out)
+    assert code == 0, stderr
+    assert f"{len(paths)} images paired with their poses by the pose files' names" in stdout, stdout
+    session = load_session(out)
+    truth = dict(zip((p.stem for p in paths), WORLD.T_base_flange))
+    assert np.allclose(session.T_base_flange, [truth[name] for name in session.names], atol=1e-6)
+
+
+def test_an_unquoted_glob_and_images_without_points_are_named(rendered, tmp_path):
+    feature, folder, paths = rendered
+    np.savetxt(tmp_path / "poses.txt", WORLD.T_base_flange.reshape(len(paths), 16))
+    common = ["--poses", tmp_path / "poses.txt", "--pose-format", "rowmajor4x4", "--units", "mm", "--detector",
+              "circles" if feature == "rings" else "crosses", "--out", tmp_path / "s.json"]
+    code, _, stderr = run("extract", "--images", *paths, *common)  # what the shell makes of --images *.png
+    assert code == 2 and "quote a glob so that selfcal expands it, not the shell" in stderr, stderr
+    still = tmp_path / "still"  # a fixed camera whose every candidate stays put: the background, left out
+    still.mkdir()
+    for p in paths:
+        (still / p.name).write_bytes(paths[0].read_bytes())
+    code, _, stderr = run("extract", "--images", still / "*.png", *common, "--setup", "eye-to-hand")
+    assert code == 2 and "the reference image has no" in stderr, stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_a_tracker_that_finds_fewer_than_two_points_fails_the_extraction(rendered, monkeypatch):
+    import selfcal.vision.extract as module
+    from selfcal.vision.tracking import Tracks
+
+    feature, folder, paths = rendered
+    empty = Tracks(np.zeros((len(paths), 1, 2)), ("0",), (), (), None, (), ())
+    monkeypatch.setattr(module, "_track", lambda *args: empty)
+    with pytest.raises(InputError, match="--detector crosses found one point in the 11 images; a calibration needs"):
+        extract(paths, WORLD.T_base_flange, length_unit="mm", detector="crosses", session_dir=folder)

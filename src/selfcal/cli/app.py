@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 import click
 
-from selfcal.errors import SelfcalError
+from selfcal.errors import InputWarning, SelfcalError
 
 INPUT_ERROR_EXIT = 2
 FAILED_VERDICT_EXIT = 1
@@ -31,15 +32,32 @@ class CommandError(click.ClickException):
         click.echo(f"selfcal: error: {self.format_message()}", err=True)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """selfcal's own warnings as one line on stderr; anything else as Python shows it."""
+    if issubclass(category, InputWarning):
+        click.echo(f"selfcal: warning: {message}", err=True)
+    else:
+        _python_show_warning(message, category, filename, lineno, file, line)
+
+
+_python_show_warning = warnings.showwarning
+
+
 class _Group(click.Group):
     def invoke(self, ctx):
         try:
-            return super().invoke(ctx)
+            with warnings.catch_warnings():
+                warnings.showwarning = _show_warning
+                warnings.simplefilter("always", InputWarning)
+                return super().invoke(ctx)
         except SelfcalError as error:
             raise CommandError(str(error)) from None
         except click.UsageError as error:  # one line, as every error (click's own is usage, hint and error)
             command = f"selfcal {ctx.invoked_subcommand}" if ctx.invoked_subcommand else "selfcal"
-            raise CommandError(f"{error.format_message()} (see '{command} --help')") from None
+            hint = ""
+            if "unexpected extra argument" in error.format_message():  # the shell expanded an unquoted glob
+                hint = "; quote a glob so that selfcal expands it, not the shell: --images 'cell/*.png'"
+            raise CommandError(f"{error.format_message()}{hint} (see '{command} --help')") from None
         except OSError as error:  # a path that cannot be read or written (a figure, an image, a folder)
             if error.filename is None:
                 raise
@@ -57,7 +75,8 @@ class _Group(click.Group):
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="selfcal")
 def cli():
-    """Target-free calibration of an eye-in-hand camera: intrinsics and hand-eye transform together."""
+    """Target-free calibration of a robot camera, on the flange (eye-in-hand) or fixed in the cell (eye-to-hand):
+    intrinsics and hand-eye transform together."""
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ import numpy as np
 from selfcal.cli.options import POSITIVE, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
 from selfcal.io.output import swap_in
-from selfcal.io.pose_files import pair_images_with_poses
+from selfcal.io.pose_files import pair_images_with_poses, pair_list_with_poses
 from selfcal.io.session_file import write_session
 
 #: Notes printed in full before the rest is counted.
@@ -22,11 +22,15 @@ NOTES_SHOWN = 20
 
 @click.command()
 @click.option("--images", "image_glob", default=None, metavar="GLOB",
-              help="Image files, e.g. 'data/*.png' (sorted by name, digits as numbers).")
+              help="Image files, e.g. 'data/*.png' (quoted; sorted by name, digits as numbers), or a folder.")
 @click.option("--poses", "poses_source", default=None, metavar="FILE",
-              help="Robot poses (T_base_flange); for visp_yaml a glob of per-pose files.")
+              help="Robot poses (T_base_flange): a file, or a glob of one file per image.")
+@click.option("--pairs", "pair_list", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
+              help="Instead of --images and --poses: a list of 'IMAGE POSE_FILE' lines.")
 @click.option("--pose-format", default=None, metavar="FORMAT",
-              help="rowmajor4x4 (16 numbers a line), visp_yaml, or csv:CONVENTION (a CSV with a header).")
+              help="rowmajor4x4, colmajor4x4, rowmajor3x4, colmajor3x4 (text matrices), visp_yaml, "
+                   "csv:CONVENTION (a CSV with a header), yaml:CONVENTION (key-value YAML), opencv_yaml[:KEY], "
+                   "npz[:KEY]; add :inverse for poses written as T_flange_base.")
 @click.option("--bag", type=click.Path(path_type=Path), default=None, metavar="FILE",
               help="Instead of --images and --poses: a ROS 1 bag or a ROS 2 bag folder (sqlite3 or MCAP); the flange "
                    "pose of each image from /tf and /tf_static at its stamp (metres).")
@@ -64,7 +68,7 @@ NOTES_SHOWN = 20
 @prior_options
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
-def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame, flange_frame, every, stationary,
+def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, base_frame, flange_frame, every, stationary,
             max_speed, tf_tolerance, units, angle_unit, detector, points, mask, setup, reference, overlays, pixel_noise,
             prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses.
@@ -86,16 +90,26 @@ def extract(image_glob, poses_source, pose_format, bag, image_topic, base_frame,
 
     staging = None
     if bag is not None:
+        if pair_list is not None:
+            raise InputError("--pairs: a bag brings its own images and poses; drop --pairs or --bag")
         images, poses, format_unit, staging = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary,
                                                         max_speed, tf_tolerance, image_glob, poses_source, pose_format,
                                                         out)
+    elif pair_list is not None:
+        mixed = [name for name, value in (("--images", image_glob), ("--poses", poses_source)) if value is not None]
+        if mixed or pose_format is None:
+            raise InputError(f"--pairs lists the images and their pose files: "
+                             f"{'drop ' + ' and '.join(mixed) if mixed else 'give --pose-format'}")
+        images, poses, format_unit, pairing = pair_list_with_poses(pair_list, pose_format, angle_unit=angle_unit)
+        click.echo(f"{len(images)} images paired with their poses {pairing}")
     else:
         given = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
                                           ("--pose-format", pose_format)) if value is None]
         if given:
-            raise InputError(f"give {', '.join(given)} (images and a pose file), or --bag")
-        images, poses, format_unit = pair_images_with_poses(image_glob, poses_source, pose_format,
-                                                            angle_unit=angle_unit)
+            raise InputError(f"give {', '.join(given)} (images and a pose file), or --pairs, or --bag")
+        images, poses, format_unit, pairing = pair_images_with_poses(image_glob, poses_source, pose_format,
+                                                                     angle_unit=angle_unit)
+        click.echo(f"{len(images)} images paired with their poses {pairing}")
     if format_unit is not None and units not in (None, format_unit):
         raise InputError(f"--units {units}: {pose_format or 'tf'} poses are in {format_unit}")
     length_unit = units or format_unit

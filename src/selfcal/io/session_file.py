@@ -22,13 +22,14 @@ station and the field.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from selfcal.errors import InputError
+from selfcal.errors import InputError, InputWarning
 from selfcal.io.structured import read_structured_file, write_structured_file
-from selfcal.geometry import parse_pose_convention, pose_to_transform, transform_to_pose
+from selfcal.geometry import parse_pose_convention, pose_to_transform, repaired_rotations_message, transform_to_pose
 from selfcal.session import Session, Setup, WrittenPoses
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
@@ -100,7 +101,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
     if not isinstance(stations_data, list) or not stations_data:
         raise fail("field 'stations' must be a non-empty list of stations")
 
-    names, poses, written, points, images = [], [], [], [], []
+    names, poses, written, points, images, repairs = [], [], [], [], [], []
     for index, entry in enumerate(stations_data):
         where = f"station #{index + 1}"
         if not isinstance(entry, dict):
@@ -116,7 +117,8 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         if "flange_pose" not in entry:
             raise fail(f"{where}, field 'flange_pose' is missing")
         try:
-            poses.append(pose_to_transform(entry["flange_pose"], convention, degrees=angle_unit == "deg"))
+            poses.append(pose_to_transform(entry["flange_pose"], convention, degrees=angle_unit == "deg",
+                                           repairs=repairs))
         except InputError as error:
             raise fail(f"{where}, field 'flange_pose': {error}") from None
         written.append(np.asarray(entry["flange_pose"], dtype=float).ravel())
@@ -131,6 +133,8 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         names.append(name)
         images.append(image)
 
+    if repairs:
+        warnings.warn(f"{source}: {repaired_rotations_message(len(repairs), max(repairs))}", InputWarning, stacklevel=2)
     point_names = data.get("point_names")
     if point_names is not None:
         if not isinstance(point_names, list) or not all(isinstance(p, (str, int)) for p in point_names):

@@ -144,6 +144,10 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     inputs = TrackingInput(tuple(gray), np.asarray(poses, float), ref, tuple(names), tuple(images), length_unit,
                            pixel_noise_px, setup, prior)
     tracks = _track(detector, inputs, points, mask_image)
+    if tracks.observed.shape[1] < 2:
+        found = "no point" if tracks.observed.shape[1] == 0 else "one point"
+        raise InputError(f"--detector {detector} found {found} in the {len(images)} images; a calibration needs two "
+                         "or more points (check the detector and its parameters, the points, or --overlays)")
     seen = np.all(np.isfinite(tracks.observed), axis=2)
     for k in range(tracks.observed.shape[1]):
         if seen[:, k].sum() < 2:

@@ -19,7 +19,7 @@ import numpy as np
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import SelfcalError
 from selfcal.fit_report import StartKind, StartReport
-from selfcal.geometry import invert_transform, parse_pose_convention, pose_to_transform
+from selfcal.geometry import INVERSE_SUFFIX, invert_transform, parse_pose_convention, pose_to_transform
 from selfcal.motions import MotionPlan, Tolerances
 from selfcal.noise import Loss, NoiseModel
 from selfcal.session import Session, Station
@@ -37,20 +37,28 @@ HUBER_PX = 3.0
 def readings(session: Session) -> list[tuple[str, np.ndarray]]:
     """Every other reading of the recorded poses: ``(what to set, T_base_flange (S, 4, 4))``."""
     T = session.T_base_flange
-    out = [("as T_flange_base, the inverse of T_base_flange: invert every flange pose", invert_transform(T))]
+    written = session.written
+    convention = parse_pose_convention(written.convention) if written is not None else None
+    if convention is None:
+        how = "invert every flange pose"
+    else:  # the same convention with the modifier toggled
+        base = convention.name.removesuffix(INVERSE_SUFFIX)
+        how = f"set pose_convention: {base if convention.inverse else base + INVERSE_SUFFIX}"
+    inverted = "T_base_flange, the inverse of T_flange_base" if convention is not None and convention.inverse \
+        else "T_flange_base, the inverse of T_base_flange"
+    out = [(f"as {inverted}: {how}", invert_transform(T))]
     for unit, size in LENGTH_UNITS_IN_MM.items():
         if unit != session.length_unit:
             other = T.copy()
             other[:, :3, 3] *= size / LENGTH_UNITS_IN_MM[session.length_unit]
             out.append((f"with the lengths in {unit}: set units.length: {unit}", other))
-    written = session.written
     if written is None:
         return out
-    convention = parse_pose_convention(written.convention)
     degrees = written.angle_unit == "deg"
+    suffix = INVERSE_SUFFIX if convention.inverse else ""
     alternatives = []
     if convention.kind in ("quat_wxyz", "quat_xyzw"):
-        other = "xyz_quat_xyzw" if convention.kind == "quat_wxyz" else "xyz_quat_wxyz"
+        other = ("xyz_quat_xyzw" if convention.kind == "quat_wxyz" else "xyz_quat_wxyz") + suffix
         alternatives.append((f"as {other}: set pose_convention: {other}", other, degrees))
     if convention.uses_angle_unit:
         unit = "rad" if degrees else "deg"
@@ -58,7 +66,7 @@ def readings(session: Session) -> list[tuple[str, np.ndarray]]:
     if convention.kind == "euler":
         seq = convention.euler_seq
         for neighbour in dict.fromkeys((seq[::-1], seq.swapcase(), seq[::-1].swapcase())):
-            name = f"xyz_euler_{neighbour}"
+            name = f"xyz_euler_{neighbour}{suffix}"
             alternatives.append((f"as {name}: set pose_convention: {name}", name, degrees))
     for label, how, in_degrees in alternatives:
         try:
