@@ -13,7 +13,8 @@ then the defaults on every station, with their own cross-validation's error for 
 
 Data sets: rwhe-kuka3 with 20 board corners as the points (raw pixels); the same images with the board erased
 (natural features, the test points the board corners of the original images); visp-eye-in-hand (general motions
-only, 54 chessboard corners, each test set one station).
+only, 54 chessboard corners, each test set one station); rosi-charuco-eye-to-hand (a fixed camera, the board on the
+gripper, every ChArUco corner).
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ from scipy.spatial.transform import Rotation
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
 from selfcal.lab.opencv_board import calibrate_with_board
-from selfcal.session import Session
+from selfcal.io.pose_files import pair_images_with_poses
+from selfcal.session import Session, Setup
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
 from selfcal.solvers.engine.triangulation import triangulate_points
@@ -47,10 +49,11 @@ SETTINGS = {"defaults": {}, **{f"{lens}, {robot}": {"distortion": lens, "robot_n
                                for lens in ("none", "k1", "k1k2", "k1k2p1p2") for robot in ("exact", "0.5 mm 0.05 deg")}}
 
 
-def held_out_error(K, distortion, T_flange_camera, poses, points_px, train, test) -> np.ndarray:
-    """Residuals ``(H,)`` squared per coordinate of the test points predicted at the test stations."""
-    located = triangulate_points(K, distortion, poses[train] @ T_flange_camera, points_px[train])
-    predicted = project(K, distortion, invert_transform(poses[test] @ T_flange_camera), np.nan_to_num(located))
+def held_out_error(K, distortion, T_mount_camera, poses, points_px, train, test) -> np.ndarray:
+    """Residuals ``(H,)`` squared per coordinate of the test points predicted at the test stations; ``poses`` are
+    ``T_scene_mount`` (``T_base_flange`` eye-in-hand, ``T_flange_base`` eye-to-hand)."""
+    located = triangulate_points(K, distortion, poses[train] @ T_mount_camera, points_px[train])
+    predicted = project(K, distortion, invert_transform(poses[test] @ T_mount_camera), np.nan_to_num(located))
     error = (predicted - points_px[test])[:, np.all(np.isfinite(located), axis=1)]
     error = error[np.all(np.isfinite(error), axis=2)]
     return np.sum(error ** 2, axis=1) / 2
@@ -59,7 +62,8 @@ def held_out_error(K, distortion, T_flange_camera, poses, points_px, train, test
 def evaluate(name: str, session: Session, test_points: np.ndarray, corners: np.ndarray, board: BoardSpec,
              splits: int) -> None:
     S = len(session.stations)
-    poses = session.T_base_flange
+    poses = session.T_scene_mount
+    eye_to_hand = session.setup == Setup.EYE_TO_HAND
     squares = {key: [] for key in (*SETTINGS, "OpenCV board pipeline")}
     chosen = Counter()
     for split in range(splits):
@@ -77,9 +81,9 @@ def evaluate(name: str, session: Session, test_points: np.ndarray, corners: np.n
             if key == "defaults" and calibration.fit.choice is not None:
                 chosen[calibration.fit.choice.candidates[calibration.fit.choice.chosen].describe()] += 1
             squares[key].append(held_out_error(calibration.K, calibration.distortion.vector,
-                                               calibration.T_flange_camera, poses, test_points, train, test))
-        board_result = calibrate_with_board(corners[train], board.object_points(), poses[train], session.image_size,
-                                            flags=cv2.CALIB_FIX_K3)
+                                               calibration.T_mount_camera, poses, test_points, train, test))
+        board_result = calibrate_with_board(corners[train], board.object_points(), session.T_base_flange[train],
+                                            session.image_size, flags=cv2.CALIB_FIX_K3, eye_to_hand=eye_to_hand)
         squares["OpenCV board pipeline"].append(held_out_error(
             board_result.K, board_result.distortion[:4], board_result.T_flange_camera["park"], poses, test_points,
             train, test))
@@ -143,6 +147,24 @@ def visp(data: Path) -> None:
              len(images))
 
 
+def rosi(data: Path, splits: int) -> None:
+    """A real eye-to-hand cell (ROS-Industrial's ChArUco set, in its own layout): a fixed camera, the board on an ABB
+    gripper; every board corner a calibration point."""
+    folder = data / "rosi-charuco-eye-to-hand"
+    images, poses, _, _ = pair_images_with_poses(str(folder / "images"), str(folder / "poses" / "*.yaml"),
+                                                 "yaml:xyz_quat_xyzw")
+    poses[:, :3, 3] *= 1000.0
+    board = BoardSpec("charuco", 5, 7, 36.195, "DICT_6X6_250", 18.256)
+    with tempfile.TemporaryDirectory() as scratch:
+        session = extract(images, poses, length_unit="mm", detector="charuco:5x7:36.195:DICT_6X6_250:18.256",
+                          setup="eye-to-hand", session_dir=Path(scratch)).session
+    ids = [int(p) for p in session.point_names]
+    corners = np.full((len(session.stations), board.n_corners, 2), np.nan)
+    corners[:, ids] = session.points_px
+    evaluate("rosi-charuco-eye-to-hand, every ChArUco corner (eye-to-hand)", session, session.points_px, corners,
+             board, splits)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -150,6 +172,7 @@ def main() -> None:
     args = parser.parse_args()
     kuka3(args.data, args.splits)
     visp(args.data)
+    rosi(args.data, args.splits)
 
 
 if __name__ == "__main__":

@@ -75,6 +75,16 @@ class CalibrationWarning:
         return self.message
 
 
+#: Names a warning lists before it counts the rest.
+LISTED_NAMES = 10
+
+
+def listed(names: list[str] | tuple[str, ...], limit: int = LISTED_NAMES) -> str:
+    """``a, b, c`` for a warning, the names after the first ``limit`` counted: ``a, b, ... and 12 more``."""
+    shown = ", ".join(names[:limit])
+    return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """A covariance of the calibration parameters in reporting units.

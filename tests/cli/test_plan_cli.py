@@ -26,6 +26,7 @@ def in_metres(args: list[str]) -> list[str]:
     out[out.index("--mount-guess") + 1] = "xyz_rotvec:0.0137887,-0.0130975,-0.023427,0.7284,-80.042,-2.3322"
     out[out.index("--points-camera") + 1] = "0.2,0.2,0.5;-0.2,-0.2,0.5"
     out[out.index("--reference-pose") + 1] = "xyz_euler_xyz:0.6,0,0.8,180,0,90"
+    out[out.index("--max-translation") + 1] = "0.04"  # in --units, as every length
     return out + ["--units", "m"]
 
 
@@ -91,8 +92,20 @@ def test_check_predicts_a_pose_list_and_names_what_would_help(plan_file, tmp_pat
     code, out, err = run("plan", "--check", paper, *guesses, "--pixel-noise", "1", "--skew", "free")
     assert code == 0, err
     assert "fu             +-89.9 px" in out  # Table II's bound (docs/accuracy.md)
-    code, _, err = run("plan", "--check", paper)
+    unobserved = yaml.safe_load(path.read_text())
+    del unobserved["plan"]
+    (tmp_path / "unobserved.yaml").write_text(yaml.safe_dump(unobserved))
+    code, _, err = run("plan", "--check", tmp_path / "unobserved.yaml")  # no plan, no observation to calibrate
     assert code == 2 and "not a plan" in err and "--intrinsics-guess" in err
+    simulated = tmp_path / "simulated.yaml"
+    assert run("simulate", "--plan", path, "--image-noise", "0.5", "--seed", "3", "--out", simulated)[0] == 0
+    data = yaml.safe_load(simulated.read_text())
+    del data["plan"]
+    (tmp_path / "observed.yaml").write_text(yaml.safe_dump(data))
+    code, out, err = run("plan", "--check", tmp_path / "observed.yaml", "--pixel-noise", "0.5")  # from its calibration
+    assert code == 0 and "not a plan; the guesses are the session's own calibration" in out, err
+    fu = float(out.split("fu             +-")[1].split()[0])
+    assert fu == pytest.approx(predicted["fu"], rel=0.3)  # near the plan's prediction from the true guesses
 
 
 def test_metres_and_millimetres_plan_the_same(tmp_path):

@@ -220,20 +220,23 @@ def test_global_start_of_eye_to_hand_reaches_the_optimum_a_start_at_the_truth_re
     np.testing.assert_allclose(found.K, truth_started.K, atol=1e-6)
 
 
-def test_the_affine_resection_places_the_fixed_camera_near_the_truth():
+# nine stations are too few for the lifted problem alone: the alternating refinement from marks at the flange origin
+# gives a rougher start, within the global start's reach (it once gave none, and a real 12-station cell failed)
+@pytest.mark.parametrize("n_general, distance_share, max_deg", [(12, 0.15, 10), (5, 0.4, 25)])
+def test_the_affine_resection_places_the_fixed_camera_near_the_truth(n_general, distance_share, max_deg):
     from scipy.spatial.transform import Rotation
 
     from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
 
     for seed in range(6):
         rng = np.random.default_rng(seed)
-        world = random_fixed_camera_world(rng, n_translations=0, n_rotations=3, n_general=12, n_points=4)
+        world = random_fixed_camera_world(rng, n_translations=0, n_rotations=3, n_general=n_general, n_points=4)
         session = world.to_session(rng=rng, image_noise_px=0.3)
         (_, T), = fixed_camera_candidates(session.T_base_flange, session.points_px, [world.K])
         distance = np.linalg.norm(world.T_base_camera[:3, 3] - world.T_base_flange[0, :3, 3])
-        assert np.linalg.norm(T[:3, 3] - world.T_base_camera[:3, 3]) < 0.15 * distance
+        assert np.linalg.norm(T[:3, 3] - world.T_base_camera[:3, 3]) < distance_share * distance
         angle = Rotation.from_matrix(T[:3, :3].T @ world.T_base_camera[:3, :3]).magnitude()
-        assert np.degrees(angle) < 10
+        assert np.degrees(angle) < max_deg
 
 
 def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
@@ -244,15 +247,19 @@ def test_plan_check_predicts_an_eye_to_hand_sessions_bound(tmp_path):
     world = gripper_world()
     path = tmp_path / "gripper.yaml"
     write_session(world.to_session(), path)
+    bound = world_bound(world, image_noise_px=0.5, skew=False)
+    for guesses, rel in (([], 2e-2), (_guess_options(world)[:6], 5e-3)):  # from its own calibration, or the truth
+        code, out, err = run_cli("plan", "--check", path, *guesses)
+        assert code == 0, err
+        printed = {line.split()[0]: float(line.split("+-")[1].split()[0]) for line in out.splitlines() if "+-" in line}
+        for name in ("fu", "fv", "u0", "v0", "rotation_deg", "translation"):
+            assert printed[name] == pytest.approx(bound[name], rel=rel), name
+        assert "the motion that would help most" in out
+    unobserved = Session.from_arrays(world.T_base_flange, np.full((len(world.T_base_flange), 4, 2), np.nan),
+                                     length_unit="mm", image_size=world.image_size, setup=Setup.EYE_TO_HAND)
+    write_session(unobserved, path)
     code, _, err = run_cli("plan", "--check", path)
     assert code == 2 and "give the guesses as options (--intrinsics-guess, --mount-guess (T_base_camera)" in err
-    code, out, err = run_cli("plan", "--check", path, *_guess_options(world)[:6])
-    assert code == 0, err
-    bound = world_bound(world, image_noise_px=0.5, skew=False)
-    printed = {line.split()[0]: float(line.split("+-")[1].split()[0]) for line in out.splitlines() if "+-" in line}
-    for name in ("fu", "fv", "u0", "v0", "rotation_deg", "translation"):
-        assert printed[name] == pytest.approx(bound[name], rel=5e-3), name
-    assert "the motion that would help most" in out
 
 
 def _guess_options(world):

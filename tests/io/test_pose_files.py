@@ -266,3 +266,24 @@ def test_a_session_of_rounded_matrices_solves_with_one_warning_line(tmp_path):
     warning = [line for line in err.splitlines() if line.startswith("selfcal: warning:")]
     assert code == 0 and len(warning) == 1, err
     assert "rotation matrices not quite orthonormal" in warning[0] and "s.yaml" in warning[0]
+
+
+def test_a_yaml_list_of_image_and_pose_pairs_beside_other_settings(tmp_path):
+    """ROS-Industrial's industrial_calibration layout: cal_data.yaml lists {image, pose} under 'data', beside its
+    own settings; each pose file x, y, z, qx, qy, qz, qw with keys in any order."""
+    (tmp_path / "images").mkdir()
+    (tmp_path / "poses").mkdir()
+    entries = []
+    for i, T in enumerate(POSES[:3]):
+        (tmp_path / "images" / f"{i}.png").write_bytes(b"")
+        items = list(_quat_xyzw(T).items())[::-1]
+        (tmp_path / "poses" / f"{i}.yaml").write_text("".join(f"{k}: {_number(v)}\n" for k, v in items))
+        entries.append({"pose": f"poses/{i}.yaml", "image": f"images/{i}.png"})
+    data = {"data": entries, "camera_mount_to_camera_guess": {"x": 0.1}, "static_camera": True}
+    (tmp_path / "cal_data.yaml").write_text(yaml.safe_dump(data))
+    images, poses, _, how = pair_list_with_poses(tmp_path / "cal_data.yaml", "yaml:xyz_quat_xyzw")
+    assert [p.name for p in images] == ["0.png", "1.png", "2.png"] and np.allclose(poses, POSES[:3], atol=1e-9)
+    data["other_list"] = [1, 2]
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(InputError, match="two.yaml: expected a list of"):
+        pair_list_with_poses(tmp_path / "two.yaml", "yaml:xyz_quat_xyzw")

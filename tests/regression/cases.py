@@ -52,6 +52,11 @@ SOLVE_CASES = [
 ]
 
 
+def _printed(text: str) -> list[str]:
+    """What a command printed, less the line naming the file it wrote (a temporary path)."""
+    return [line for line in text.strip().splitlines() if not line.startswith("wrote ")]
+
+
 def _run(*args) -> tuple[int, str, str]:
     result = CliRunner().invoke(cli, [str(a) for a in args])
     return result.exit_code, result.stdout, result.stderr
@@ -121,7 +126,7 @@ def extract_cases(folder: Path) -> dict:
         code, text, err = _run("extract", "--images", images / "*.png", "--poses", poses, "--pose-format",
                                "csv:xyz_quat_wxyz", "--units", "mm", "--detector", detector, "--points", points,
                                "--out", extracted)
-        record = {"exit": code, "output": text.strip().splitlines()[1:] if code == 0 else [], "error": err.strip()}
+        record = {"exit": code, "output": _printed(text) if code == 0 else [], "error": err.strip()}
         if code == 0:
             session = load_session(extracted)
             record["reference"] = session.reference
@@ -142,7 +147,7 @@ def shared_data_cases(folder: Path) -> dict:
                                "charuco:12x9:60:DICT_5X5_1000", "--points", "0,87", "--reference", "11",
                                "--out", extracted)
         assert code == 0, text + err
-        out["kuka3-extract"] = text.strip().splitlines()[1:]
+        out["kuka3-extract"] = _printed(text)
         for name, options in (("default", []), ("k1k2-robot", ["--distortion", "k1k2", "--robot-noise", "0.5,0.05",
                                                              "--pixel-noise", "0.2"]),
                               ("linear", ["--method", "linear"])):
@@ -156,7 +161,7 @@ def shared_data_cases(folder: Path) -> dict:
                                "chessboard:9x6", "--prior-intrinsics", "638,577,334,233", "--prior-mount", mount,
                                "--out", extracted)
         assert code == 0, text + err
-        out["visp-extract"] = text.strip().splitlines()[1:]
+        out["visp-extract"] = _printed(text)
         out["visp-robot"] = _solve_json(extracted, ["--prior-intrinsics", "638,577,334,233", "--prior-mount", mount,
                                                     "--robot-noise", "0.5,0.05", "--pixel-noise", "0.2"])
     return out

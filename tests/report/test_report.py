@@ -30,10 +30,12 @@ class PageChecker(HTMLParser):
 
     def __init__(self):
         super().__init__()
-        self.stack, self.errors, self.images, self.text, self._id = [], [], [], {}, None
+        self.stack, self.errors, self.images, self.links, self.text, self._id = [], [], [], [], {}, None
 
     def handle_starttag(self, tag, attrs):
         attrs = dict(attrs)
+        if tag == "a":
+            self.links.append(attrs.get("href"))
         if tag == "img":
             self.images.append(attrs.get("src"))
             if not attrs.get("alt"):
@@ -94,7 +96,20 @@ def test_the_page_parses_and_shows_every_station(rendered_report):
     text = page.read_text()
     for name in names:
         assert f"station {name}, RMS" in text
-    assert "Largest residuals" in text and "Chosen automatically" in text
+    assert "Largest residuals through the recorded poses" in text and "Chosen automatically" in text
+    assert set(overlays) <= set(checker.links)  # each overlay opens at full size
+    assert "hand-eye rotation about the camera&#x27;s z axis" in text  # its standard error on a row of its own
+
+
+def test_two_sessions_with_one_file_stem_get_a_report_each(tmp_path):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        shutil.copy(EXAMPLES / "cell.yaml", tmp_path / folder / "cell.yaml")
+    code, _, err = run_cli("solve", tmp_path / "a" / "cell.yaml", tmp_path / "b" / "cell.yaml", "--no-validate",
+                           "--report", tmp_path / "reports")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "reports").iterdir()) == ["cell-1", "cell-2"]
+    assert all((tmp_path / "reports" / name / "index.html").is_file() for name in ("cell-1", "cell-2"))
 
 
 def test_a_session_without_images_gets_plots_and_says_it_has_no_overlays(tmp_path):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from selfcal.result import WarningKind
 from selfcal.sim.paper import paper_world
@@ -63,3 +66,17 @@ def test_small_motions_are_warned_of():
     calibration = calibrate(world.to_session(), "linear", pixel_noise_px=0.5)
     small = [w for w in calibration.warnings if "moves the points by at most" in w.message]
     assert {w.message.split()[1] for w in small} == {"t1", "t2", "t3"}
+
+
+@pytest.mark.parametrize("method", ["sun2017", "linear"])
+def test_a_linear_estimate_far_from_the_maximum_likelihood_one_is_poor(method):
+    """sun2017 on the shipped example once said good with fu 14 px off and no standard errors."""
+    from selfcal.io.session_file import load_session
+
+    session = load_session(Path(__file__).resolve().parents[2] / "examples" / "cell.yaml")
+    calibration = calibrate(session, method, pixel_noise_px=0.3, folds=None)
+    assert calibration.verdict == "poor" and calibration.uncertainty is None
+    reason, = calibration.verdict_reasons
+    assert reason.startswith(f"the {method} estimate lies") and "use --method refined" in reason
+    exact = calibrate(paper_world().to_session(), method, folds=None)  # the paper's scene, noise-free: no bias
+    assert exact.verdict == "good", exact.verdict_reasons

@@ -61,6 +61,19 @@ def test_robot_noise_with_a_station_that_sees_no_point():
     assert_exact(calibration, world)
 
 
+def test_many_points_seen_once_are_counted_not_all_listed():
+    world = random_world(np.random.default_rng(6), n_points=20, n_general=3, skew=False)
+    session = world.to_session()
+    points = session.points_px.copy()
+    points[1:, 6:] = np.nan  # 14 points seen at the reference only
+    once = Session.from_arrays(session.T_base_flange, points, length_unit=session.length_unit,
+                               image_size=session.image_size)
+    calibration = solve("refined", once, robot_noise=None)
+    linear, refined = [w.message for w in calibration.warnings if w.kind == "unused-points"]
+    named = "14 point(s) (6, 7, 8, 9, 10, 11, 12, 13, 14, 15 and 4 more) are "
+    assert linear.startswith(named + "not seen at the reference") and refined.startswith(named + "seen at fewer")
+
+
 def test_a_prior_with_distortion_starts_from_it():
     distortion = {"k1": -0.35, "k2": 0.12}
     world = random_world(np.random.default_rng(9), n_points=12, n_translations=5, n_general=5,
@@ -166,3 +179,21 @@ def test_refinement_improves_on_the_linear_start():
         linear_err.append(relative_errors(calibrate(session, "linear"), world))
         refined_err.append(relative_errors(calibrate(session, "refined"), world))
     assert np.mean(refined_err, axis=0)[0] < np.mean(linear_err, axis=0)[0]
+
+
+def test_a_robust_loss_that_weighs_down_much_of_the_data_is_not_good():
+    """--loss cauchy once said good at 42.9 px RMS: the share it weighs down is a reason of the verdict."""
+    from selfcal.sim.scenes import rich_world
+
+    session = rich_world().to_session(rng=np.random.default_rng(0), image_noise_px=0.3)
+    rng = np.random.default_rng(1)
+    points = session.points_px.copy()
+    wrong = rng.random(points.shape[:2]) < 0.3
+    points[wrong] += rng.normal(0, 60, (int(wrong.sum()), 2))
+    spoiled = Session.from_arrays(session.T_base_flange, points, length_unit="mm", image_size=session.image_size)
+    options = dict(loss="cauchy", loss_scale_px=1.0, pixel_noise_px=0.3, folds=None)
+    calibration = calibrate(spoiled, **options)
+    assert calibration.verdict != "good"
+    assert any(r.startswith("the robust loss weighs down") for r in calibration.verdict_reasons)
+    clean = calibrate(session, **options)
+    assert not any(r.startswith("the robust loss weighs down") for r in clean.verdict_reasons)

@@ -205,7 +205,7 @@ def test_an_unquoted_glob_and_images_without_points_are_named(rendered, tmp_path
     common = ["--poses", tmp_path / "poses.txt", "--pose-format", "rowmajor4x4", "--units", "mm", "--detector",
               "circles" if feature == "rings" else "crosses", "--out", tmp_path / "s.json"]
     code, _, stderr = run("extract", "--images", *paths, *common)  # what the shell makes of --images *.png
-    assert code == 2 and "quote a glob so that selfcal expands it, not the shell" in stderr, stderr
+    assert code == 2 and "if the shell expanded a glob, quote it so that selfcal does" in stderr, stderr
     still = tmp_path / "still"  # a fixed camera whose every candidate stays put: the background, left out
     still.mkdir()
     for p in paths:

@@ -2,6 +2,7 @@
 
 rwhe-kuka3: a real KUKA arm; the reference is OpenCV's board pipeline on the same images, computed here.
 rwhe-cs-synthetic3: rendered images with a known hand-eye transform (diag(1, -1, -1), zero translation).
+rosi-charuco-eye-to-hand: a real ABB cell, a fixed camera and a ChArUco board on the gripper, in its tool's layout.
 visp-eye-in-hand: a Franka arm with general motions only, started from a prior.
 Board corners serve as the "arbitrary" points; the board's geometry is never given to selfcal.
 """
@@ -292,3 +293,31 @@ def test_visp_general_motions_from_a_rough_prior(tmp_path):
     board = calibrate_with_board(session.points_px, BoardSpec("chessboard", 9, 6, square).object_points(),
                                  session.T_base_flange, (640, 480))
     assert np.linalg.norm(board.T_flange_camera["park"][:3, 3] - calibration.T_flange_camera[:3, 3]) < 5.0
+
+
+def test_rosi_eye_to_hand_in_its_own_layout_with_no_other_flags(tmp_path):
+    """ROS-Industrial's ChArUco eye-to-hand set as its tool leaves it on disk (cal_data.yaml pairing images with
+    per-image pose files): extract and solve with no other flags. selfcal lands 0.47 deg / 3.2 mm from OpenCV's
+    board pipeline here, whose held-out prediction is 2.2 times worse (docs/accuracy.md)."""
+    folder = folder_or_skip("rosi-charuco-eye-to-hand")
+    out = tmp_path / "rosi.yaml"
+    code, stdout, stderr = run_cli("extract", "--pairs", folder / "cal_data.yaml", "--pose-format", "yaml:xyz_quat_xyzw",
+                                   "--units", "m", "--setup", "eye-to-hand", "--detector",
+                                   "charuco:5x7:36.195:DICT_6X6_250:18.256", "--out", out)
+    assert code == 0, stderr
+    assert "16 images paired with their poses by the list" in stdout
+    code, stdout, stderr = run_cli("solve", out, "--json")
+    assert code == 0, stderr
+    result = json.loads(stdout)
+    assert result["verdict"] == "good" and result["prediction"]["rms_px"] < 1.2
+    from selfcal.io.session_file import load_session
+
+    session = load_session(out)
+    board = BoardSpec("charuco", 5, 7, 0.036195, "DICT_6X6_250", 0.018256)
+    corners = np.full((len(session.stations), board.n_corners, 2), np.nan)
+    corners[:, [int(p) for p in session.point_names]] = session.points_px
+    park = calibrate_with_board(corners, board.object_points(), session.T_base_flange, session.image_size,
+                                eye_to_hand=True).T_flange_camera["park"]  # T_base_camera, eye-to-hand
+    T = np.array(result["T_base_camera"])
+    assert rotation_difference_deg(T[:3, :3], park[:3, :3]) < 0.8
+    assert np.linalg.norm(T[:3, 3] - park[:3, 3]) * 1000 < 6.0

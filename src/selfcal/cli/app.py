@@ -56,7 +56,8 @@ class _Group(click.Group):
             command = f"selfcal {ctx.invoked_subcommand}" if ctx.invoked_subcommand else "selfcal"
             hint = ""
             if "unexpected extra argument" in error.format_message():  # the shell expanded an unquoted glob
-                hint = "; quote a glob so that selfcal expands it, not the shell: --images 'cell/*.png'"
+                hint = ("; if the shell expanded a glob, quote it so that selfcal does: --images 'cell/*.png', "
+                        "--poses 'poses/*.yaml'")
             raise CommandError(f"{error.format_message()}{hint} (see '{command} --help')") from None
         except OSError as error:  # a path that cannot be read or written (a figure, an image, a folder)
             if error.filename is None:

@@ -50,7 +50,7 @@ NOTES_SHOWN = 20
               help="Angle unit of CSV poses with Euler angles or rotation vectors.")
 @click.option("--detector", required=True, metavar="D",
               help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS or "
-                   "charuco:COLSxROWS:SQUARE_MM:DICT.")
+                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy].")
 @click.option("--points", default=None, metavar="SPEC",
               help="auto:N, board corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
                    "[default: every board corner; auto:200 for features; auto:8 for other detectors].")

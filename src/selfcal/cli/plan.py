@@ -13,7 +13,7 @@ from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_po
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
 from selfcal.session import Setup
-from selfcal.geometry import transform_to_pose
+from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.noise import AUTO, NoiseModel, RobotNoise
 from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
 from selfcal.io.pose_files import pose_csv_text
@@ -29,6 +29,8 @@ from selfcal.units import length_to_mm, mm_to_length
 from selfcal.io.output import write_text
 
 #: Parameters printed, with their unit.
+#: The flange's largest displacement from the reference pose when --max-translation is not given.
+MAX_TRANSLATION_MM = 50.0
 SHOWN = (("fu", "px"), ("fv", "px"), ("skew", "px"), ("u0", "px"), ("v0", "px"), ("rotation_deg", "deg"),
          ("translation", None), ("k1", ""), ("k2", ""), ("p1", ""), ("p2", ""))
 
@@ -60,7 +62,8 @@ def _bounds(max_translation, max_rotation, workspace, margin, units) -> Bounds:
     box = None
     if workspace is not None:
         box = np.reshape(parse_numbers(workspace, 6, "--workspace"), (3, 2)) * length_to_mm(1.0, units)
-    return Bounds(max_translation_mm=max_translation, max_rotation_deg=max_rotation, workspace_mm=box,
+    max_translation_mm = MAX_TRANSLATION_MM if max_translation is None else length_to_mm(max_translation, units)
+    return Bounds(max_translation_mm=max_translation_mm, max_rotation_deg=max_rotation, workspace_mm=box,
                   margin_px=margin)
 
 
@@ -132,8 +135,8 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
 @click.option("--protocol", type=click.Choice(PROTOCOLS), default="free", show_default=True,
               help="free: any motions, for method refined; sun2017: three pure translations and two rotations "
                    "(the paper's method).")
-@click.option("--max-translation", type=POSITIVE, default=50.0, show_default=True, metavar="MM",
-              help="Largest flange displacement from the reference pose (millimetres).")
+@click.option("--max-translation", type=POSITIVE, default=None, metavar="LENGTH",
+              help="Largest flange displacement from the reference pose (--units) [default: 50 mm].")
 @click.option("--max-rotation", type=POSITIVE, default=30.0, show_default=True, metavar="DEG",
               help="Largest flange orientation change from the reference pose (at most 90).")
 @click.option("--workspace", metavar="XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX",
@@ -150,7 +153,7 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
 @click.option("--distortion", type=click.Choice([m.value for m in DistortionModel]), default="none", show_default=True,
               help="Lens distortion coefficients estimated (zero in the guesses).")
 @click.option("--target-std", metavar="SPEC", default=None,
-              help="Find the fewest stations that reach these standard errors, e.g. rot=0.05deg,t=1mm,fu=0.2%% "
+              help="Find the fewest stations that reach these standard errors, e.g. rot=0.05deg,t=1mm,fu=0.2% "
                    "(quantities rot, t, fu, fv, u0, v0).")
 @click.option("--max-stations", type=click.IntRange(6, 200), default=40, show_default=True,
               help="With --target-std: the most stations tried.")
@@ -252,6 +255,9 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
         guesses = _guesses(given["intrinsics"], given["image_size"] or ",".join(map(str, session.image_size)),
                            given["mount"], given["points"], session.stations[session.reference_index].T_base_flange,
                            unit, given["angle_unit"], Distortion(), session.setup)
+    elif planned.plan is None and np.isfinite(session.points_px).any():
+        guesses = _guesses_of_calibration(session)
+        click.echo(f"{path}: not a plan; the guesses are the session's own calibration (selfcal solve)")
     else:
         guesses = planned.guesses()
     target = Target.parse(target_std or DEFAULT_TARGET, guesses.K[0, 0])
@@ -275,3 +281,21 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
                    f"translation +-{mm_to_length(after['translation'], unit):.3g} {unit}")
     else:
         click.echo("no motion within the bounds keeps every point in view; allow larger motions or lower --margin")
+
+
+def _guesses_of_calibration(session) -> Guesses:
+    """The planner's guesses, in millimetres, from a calibration of a session with observations: its camera, lens
+    and mount, and its scene points seen from the reference station."""
+    from selfcal.solvers import calibrate
+
+    calibration = calibrate(session, folds=None)
+    scale = length_to_mm(1.0, session.length_unit)
+    T_mount_camera = calibration.T_mount_camera.copy()
+    T_mount_camera[:3, 3] *= scale
+    reference = session.stations[session.reference_index].T_base_flange.copy()
+    reference[:3, 3] *= scale
+    T_scene_camera = session.T_scene_mount[session.reference_index] @ calibration.T_mount_camera
+    points = invert_transform(T_scene_camera) @ np.column_stack([calibration.points_scene,
+                                                                 np.ones(len(calibration.points_scene))]).T
+    return Guesses(calibration.K, session.image_size, T_mount_camera, points[:3].T * scale, reference,
+                   calibration.distortion, session.setup)

@@ -62,7 +62,7 @@ def solve(sessions, as_json, report_dir, settings):
             from selfcal.cli.report import write_session_report
             from selfcal.planning.plan_file import load_plan
 
-            folder = report_dir if len(sessions) == 1 else report_dir / Path(path).stem
+            folder = report_dir if len(sessions) == 1 else report_dir / _report_names(sessions)[index]
             page = write_session_report(Path(path), session, calibration, folder, load_plan(path).plan)
             click.echo(f"wrote {page}", err=True)
         if as_json:
@@ -77,3 +77,10 @@ def solve(sessions, as_json, report_dir, settings):
         sys.exit(INPUT_ERROR_EXIT)
     if verdict_failed:
         sys.exit(FAILED_VERDICT_EXIT)
+
+
+def _report_names(sessions) -> list[str]:
+    """The report folder of each session: its file stem, numbered where two sessions share one (a/cell.yaml and
+    b/cell.yaml would otherwise write one report over the other)."""
+    stems = [Path(path).stem for path in sessions]
+    return [stem if stems.count(stem) == 1 else f"{stem}-{i + 1}" for i, stem in enumerate(stems)]

@@ -577,25 +577,50 @@ def pair_images_with_poses(image_glob: str, poses_source: str, pose_format: str,
 
 def read_pair_list(list_file: str | Path) -> tuple[list[Path], list[str]]:
     """A list file pairing each image with its pose file: one ``IMAGE POSE_FILE`` per line (white space or a comma
-    between; paths relative to the list file; ``#`` comments). Returns the images and the pose files."""
+    between; ``#`` comments), or a YAML or JSON list of ``{image: ..., pose: ...}`` mappings, at the top or as the
+    file's one list (ROS-Industrial's ``cal_data.yaml``). Paths are relative to the list file. Returns the images and the
+    pose files."""
     list_file = Path(list_file)
+    if list_file.suffix.lower() in (".yaml", ".yml", ".json"):
+        rows = _pair_mappings(list_file)
+    else:
+        rows = []
+        for number, line in enumerate(_read_text(list_file).splitlines(), start=1):
+            text = line.split("#", 1)[0].strip()
+            if text:
+                fields = [f for f in re.split(r"[\s,]+", text) if f]
+                if len(fields) != 2:
+                    raise InputError(f"{list_file}: line {number}: expected an image and its pose file, got "
+                                     f"{text[:60]!r}")
+                rows.append((f"line {number}", *fields))
     images, poses = [], []
-    for number, line in enumerate(_read_text(list_file).splitlines(), start=1):
-        text = line.split("#", 1)[0].strip()
-        if not text:
-            continue
-        fields = [f for f in re.split(r"[\s,]+", text) if f]
-        if len(fields) != 2:
-            raise InputError(f"{list_file}: line {number}: expected an image and its pose file, got {text[:60]!r}")
-        image, pose = (list_file.parent / f for f in fields)
+    for where, image, pose in rows:
+        image, pose = list_file.parent / image, list_file.parent / pose
         for path in (image, pose):
             if not path.is_file():
-                raise InputError(f"{list_file}: line {number}: no file {path}")
+                raise InputError(f"{list_file}: {where}: no file {path}")
         images.append(image)
         poses.append(str(pose))
     if not images:
         raise InputError(f"{list_file}: lists no image")
     return images, poses
+
+
+def _pair_mappings(list_file: Path) -> list[tuple[str, str, str]]:
+    """``(where, image, pose)`` of a YAML or JSON list of image and pose mappings."""
+    data = read_structured_file(list_file)
+    if isinstance(data, dict):  # the one list of the file (ROS-Industrial's is under 'data', beside the settings)
+        lists = [value for value in data.values() if isinstance(value, list)]
+        data = lists[0] if len(lists) == 1 else None
+    if not isinstance(data, list):
+        raise InputError(f"{list_file}: expected a list of {{image: ..., pose: ...}} (at the top or as the one list "
+                         "in the file)")
+    rows = []
+    for number, entry in enumerate(data, start=1):
+        if not (isinstance(entry, dict) and isinstance(entry.get("image"), str) and isinstance(entry.get("pose"), str)):
+            raise InputError(f"{list_file}: entry {number}: expected {{image: FILE, pose: FILE}}")
+        rows.append((f"entry {number}", entry["image"], entry["pose"]))
+    return rows
 
 
 def pair_list_with_poses(list_file: str | Path, pose_format: str, *, angle_unit: str | None = None) \

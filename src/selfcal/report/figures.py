@@ -89,7 +89,7 @@ def scene_sketch(session: Session, calibration: Calibration, path: Path) -> Path
     reference = session.reference_index
     everything = np.vstack([flange, cameras, points] + ([anchor[None]] if fixed else []))
     extent = np.ptp(everything, axis=0).max() or 1.0
-    figure = plt.figure(figsize=(6.4, 5.2))
+    figure = plt.figure(figsize=(9.0, 8.0))  # room for the three axes and the legend
     axes = figure.add_subplot(projection="3d")
     for T in T_base_flange:
         _axes_lines(axes, T, 0.05 * extent, 1.0)

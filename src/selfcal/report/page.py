@@ -21,7 +21,8 @@ th { background: #f4f4f4; text-align: left; } td.num { text-align: right; font-v
 .good { background: #2e7d32; } .poor { background: #ef6c00; } .failed { background: #c62828; }
 .none { background: #777; }
 figure { display: inline-block; margin: 0.5em; vertical-align: top; } figcaption { font-size: 0.85em; }
-.overlays img { width: 30em; max-width: 100%; } .note { color: #555; font-size: 0.9em; }
+.overlays img { width: 46em; max-width: 100%; } .note { color: #555; font-size: 0.9em; }
+figure a img { cursor: zoom-in; }
 #image-check { font-size: 0.85em; color: #555; }
 """
 
@@ -34,6 +35,7 @@ window.addEventListener("load", function () {
   line.textContent = broken.length ? broken.length + " of " + images.length + " pictures failed to load "
     + "(keep index.html in its folder)" : "all " + images.length + " pictures loaded";
   line.dataset.broken = String(broken.length);
+  line.hidden = !broken.length;  // said only when something is missing
 });
 """
 
@@ -67,8 +69,10 @@ def _parameters(calibration: Calibration, unit: str) -> str:
                      unit])
     rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
     for axis, value in zip("xyz", rotvec):
-        rows.append([f"hand-eye rotation vector {axis}", _g(value, 7), _g(std.get(f"rotation_{axis}_deg"), 3)
-                     + " (about the camera's " + axis + ")", "deg"])
+        rows.append([f"hand-eye rotation vector {axis}", _g(value, 7), "", "deg"])
+    for axis in "xyz":  # the rotation's uncertainty is about the camera's axes, not per rotation-vector component
+        rows.append([f"hand-eye rotation about the camera's {axis} axis", "", _g(std.get(f"rotation_{axis}_deg"), 3),
+                     "deg"])
     q = transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
     return (_table(["parameter", "value", "standard error", "unit"], rows)
             + f"<p>T_{mount}_camera (p_{mount} = T p_camera): quaternion x y z w = {', '.join(f'{v:.6f}' for v in q)}; "
@@ -128,9 +132,11 @@ def render_page(session: Session, calibration: Calibration, observations: Observ
                  "about the same size at every station and point, with no direction preferred. A station or point "
                  "that stands out is worth a look (a wrong correspondence, a point that moved, a pose read wrong).</p>")
     if residuals is not None:
+        corrected = fit is not None and fit.robot_noise is not None
         parts.append(f"<p>RMS {residuals.rms_px:.3g} px over {residuals.count} image points (each coordinate), "
                      f"largest {residuals.max_px:.3g} px" + (f"; expected noise {expected:.3g} px" if expected else "")
-                     + ".</p>")
+                     + (" (after the fit's corrections of the recorded poses, within the robot noise it models; the "
+                        "table below is through the recorded poses)" if corrected else "") + ".</p>")
     for key, caption in (("stations", "RMS residual by station"), ("points", "RMS residual by point"),
                          ("scatter", "every residual vector")):
         if key in figures:
@@ -140,9 +146,10 @@ def render_page(session: Session, calibration: Calibration, observations: Observ
     rows = [[session.names[observations.station[m]], session.point_names[observations.point[m]],
              _g(observations.error_px[m], 3), "left out (outlier)" if observations.left_out[m] else "used"]
             for m in worst if np.isfinite(observations.error_px[m])]
-    parts.append("<h3>Largest residuals</h3>" + _table(["station", "point", "residual (px)", ""], rows, numeric_from=2)
-                 + '<p class="note">Reprojected through the recorded flange poses (without the fit\'s pose '
-                   "corrections, when robot noise is modelled).</p>")
+    parts.append("<h3>Largest residuals through the recorded poses</h3>"
+                 + _table(["station", "point", "residual (px)", ""], rows, numeric_from=2)
+                 + '<p class="note">Reprojected through the recorded flange poses, as a new pose would be (without the '
+                   "fit's pose corrections, when robot noise is modelled: larger than the residuals above).</p>")
     parts.append("<h2>Images</h2>")
     if overlays:
         per_station = residuals.per_station if residuals else {}
@@ -151,15 +158,17 @@ def render_page(session: Session, calibration: Calibration, observations: Observ
                      "than they are.</p><div class='overlays'>")
         for name, file in overlays.items():
             rms = per_station.get(name)
-            parts.append(f'<figure><img src="{_e(file)}" alt="station {_e(name)}"><figcaption>station {_e(name)}'
-                         + (f", RMS {rms:.3g} px" if rms is not None else "") + "</figcaption></figure>")
+            parts.append(f'<figure><a href="{_e(file)}"><img src="{_e(file)}" alt="station {_e(name)}"></a>'
+                         f"<figcaption>station {_e(name)}" + (f", RMS {rms:.3g} px" if rms is not None else "")
+                         + " (click for full size)</figcaption></figure>")
         parts.append("</div>")
     else:
         parts.append(f"<p class='note'>{_e(overlay_note or 'The session names no images.')}</p>")
     if "scene" in figures:
         parts.append("<h2>Stations, points and the camera " + ("in the cell" if calibration.mount_frame == "base"
                                                                else "on the flange") + "</h2>"
-                     f'<figure><img src="{_e(figures["scene"])}" alt="3-D sketch of stations, points and camera">'
+                     f'<figure><a href="{_e(figures["scene"])}"><img src="{_e(figures["scene"])}" '
+                     'alt="3-D sketch of stations, points and camera" style="width: 46em; max-width: 100%"></a>'
                      "<figcaption>the reference station's flange and camera frames drawn larger</figcaption></figure>")
     parts.append(_plan(plan, calibration))
     parts.append('<p id="image-check">pictures not checked (scripts are off)</p>')

@@ -13,11 +13,12 @@ from threadpoolctl import threadpool_limits
 
 from selfcal.errors import DegenerateError, InputError
 
+from selfcal.geometry import rotation_difference_deg
 from selfcal.motions import MotionPlan
 from selfcal.result import Calibration, CalibrationWarning, Verdict, WarningKind
 from selfcal.session import Session, Setup
 from selfcal.solvers.linear.general import solve_linear
-from selfcal.solvers.options import Method, Options, options_for
+from selfcal.solvers.options import Method, Options, Prior, RefineOptions, options_for
 from selfcal.solvers.judge.plan import check_motions, plan_warnings
 from selfcal.solvers.refined.crossval import cross_validate_method
 from selfcal.solvers.refined.pipeline import solve_refined
@@ -95,6 +96,10 @@ def _calibrate(session: Session, method: Method, options: Options) -> Calibratio
     warnings = plan_warnings(session, plan, calibration, options.pixel_noise_px)
     warnings += [CalibrationWarning(WarningKind.STRUCTURE, note) for note in structure_notes(calibration, options.thresholds)]
     verdict, reasons = judge(calibration, pixel_noise_px=options.pixel_noise_px, thresholds=options.thresholds)
+    if method != Method.REFINED and verdict == Verdict.GOOD:
+        bias = _linear_bias(session, plan, calibration, options)
+        if bias:
+            verdict, reasons = Verdict.POOR, [bias]
     if verdict == Verdict.FAILED:  # a wrong reading of the poses is named, not absorbed
         reading = diagnose(session, options.tolerances)
         if reading:
@@ -102,6 +107,49 @@ def _calibrate(session: Session, method: Method, options: Options) -> Calibratio
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,
                    verdict_reasons=tuple(reasons), image_size=tuple(session.image_size),
                    point_names=tuple(session.point_names), session_source=session.source)
+
+
+#: A linear estimate this many of the maximum-likelihood fit's standard errors from it is biased by its equations.
+LINEAR_BIAS_SE = 3.0
+
+
+def _linear_bias(session: Session, plan: MotionPlan, calibration: Calibration, options: Options) -> str | None:
+    """The linear methods give no standard errors, and their equations (the paper's equal depths, one equation
+    solved after the other) bias them: the maximum-likelihood fit of the same data (exact poses, the same lens,
+    started from the linear estimate) says by how much, in its standard errors; None when it is within
+    :data:`LINEAR_BIAS_SE` of them or cannot be computed."""
+    refine = RefineOptions(pixel_noise_px=options.pixel_noise_px, tolerances=options.tolerances,
+                           thresholds=options.thresholds, folds=None, distortion=calibration.distortion.model,
+                           robot_noise=None, skew=bool(calibration.intrinsics.skew),
+                           prior=Prior(calibration.K, calibration.T_mount_camera))
+    try:
+        reference = solve_refined(session, plan, refine)
+    except (DegenerateError, InputError):
+        return None
+    if reference.uncertainty is None:
+        return None
+    std = reference.uncertainty.std
+    ours, theirs = calibration.intrinsics, reference.intrinsics
+    gaps = {name: (getattr(ours, name), getattr(theirs, name), std[name]) for name in ("fu", "fv", "u0", "v0")}
+    rotation = rotation_difference_deg(calibration.T_mount_camera[:3, :3], reference.T_mount_camera[:3, :3])
+    translation = float(np.linalg.norm(calibration.T_mount_camera[:3, 3] - reference.T_mount_camera[:3, 3]))
+    ratios = {name: abs(a - b) / se for name, (a, b, se) in gaps.items() if se > 0}
+    ratios["rotation"] = rotation / max(reference.uncertainty.rotation_std_deg, 1e-12)
+    ratios["translation"] = translation / max(reference.uncertainty.translation_std, 1e-300)
+    worst = max(ratios, key=ratios.get)
+    if not ratios[worst] > LINEAR_BIAS_SE:
+        return None
+    if worst in gaps:
+        a, b, se = gaps[worst]
+        detail = f"{worst} {a:.1f} against {b:.1f} +- {se:.2g} px"
+    elif worst == "rotation":
+        detail = f"the hand-eye rotation {rotation:.3g} deg from it, +- {reference.uncertainty.rotation_std_deg:.2g} deg"
+    else:
+        detail = (f"the hand-eye translation {translation:.3g} {session.length_unit} from it, "
+                  f"+- {reference.uncertainty.translation_std:.2g} {session.length_unit}")
+    return (f"the {calibration.method} estimate lies {ratios[worst]:.1f} standard errors from the maximum-likelihood "
+            f"fit of the same data ({detail}): the linear equations' assumptions bias it, and it has no standard "
+            "errors of its own; use --method refined (the default)")
 
 
 #: How the motion words of a refusal read for an eye-to-hand session (docs/conventions.md).

@@ -31,7 +31,11 @@ class BoardSpec:
     dictionary : str or None
         ChArUco: the ArUco dictionary name, e.g. ``DICT_5X5_1000``.
     marker : float or None
-        ChArUco: marker side length (default 0.75 of the square; it does not move the corners).
+        ChArUco: marker side length (default 0.75 of the square; the corners are refined on the image, so a wrong
+        one moves them little).
+    legacy : bool
+        ChArUco: the layout of OpenCV before 4.6 (and of ROS-Industrial's and other older boards), which differs
+        from today's for an even number of rows.
     """
 
     kind: str
@@ -40,6 +44,7 @@ class BoardSpec:
     square: float = 1.0
     dictionary: str | None = None
     marker: float | None = None
+    legacy: bool = False
 
     @property
     def n_corners(self) -> int:
@@ -57,20 +62,27 @@ class BoardSpec:
 
 
 def parse_board(spec: str) -> BoardSpec:
-    """Parse ``chessboard:COLSxROWS[:SQUARE]`` or ``charuco:COLSxROWS:SQUARE:DICT``."""
+    """Parse ``chessboard:COLSxROWS[:SQUARE]`` or ``charuco:COLSxROWS:SQUARE:DICT[:MARKER][:legacy]``."""
     parts = spec.split(":")
     try:
         cols, rows = (int(v) for v in parts[1].lower().split("x"))
         if parts[0] == "chessboard" and len(parts) in (2, 3):
             return BoardSpec("chessboard", cols, rows, float(parts[2]) if len(parts) == 3 else 1.0)
-        if parts[0] == "charuco" and len(parts) == 4:
+        if parts[0] == "charuco" and 4 <= len(parts) <= 6:
             if not hasattr(cv2.aruco, parts[3]):
                 raise InputError(f"board {spec!r}: unknown ArUco dictionary {parts[3]!r}")
-            return BoardSpec("charuco", cols, rows, float(parts[2]), parts[3])
+            extra = parts[4:]
+            legacy = "legacy" in extra
+            sizes = [float(v) for v in extra if v != "legacy"]
+            if len(sizes) > 1 or (sizes and not 0 < sizes[0] < float(parts[2])):
+                raise ValueError
+            return BoardSpec("charuco", cols, rows, float(parts[2]), parts[3], sizes[0] if sizes else None, legacy)
     except (IndexError, ValueError):
         pass
     raise InputError(f"board {spec!r}: write chessboard:COLSxROWS[:SQUARE] (inner corners) or "
-                     "charuco:COLSxROWS:SQUARE:DICT (squares), e.g. charuco:12x9:60:DICT_5X5_1000")
+                     "charuco:COLSxROWS:SQUARE:DICT[:MARKER][:legacy] (squares; the marker smaller than the square; "
+                     "legacy for boards made before OpenCV 4.6 with an even number of rows), e.g. "
+                     "charuco:12x9:60:DICT_5X5_1000:45")
 
 
 class BoardDetector:
@@ -88,8 +100,9 @@ class BoardDetector:
         if board.kind == "charuco":
             dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary))
             marker = board.marker or 0.75 * board.square
-            self._charuco = cv2.aruco.CharucoDetector(
-                cv2.aruco.CharucoBoard((board.cols, board.rows), board.square, marker, dictionary))
+            layout = cv2.aruco.CharucoBoard((board.cols, board.rows), board.square, marker, dictionary)
+            layout.setLegacyPattern(board.legacy)
+            self._charuco = cv2.aruco.CharucoDetector(layout)
 
     def detect(self, image: np.ndarray) -> np.ndarray:
         """Corner pixels ``(n_corners, 2)`` by corner id, NaN for corners not found."""

@@ -36,6 +36,8 @@ class Thresholds:
     robot_factor_poor: float = 4.0
     robot_rotation_deg_implausible: float = 1.0  # an estimated pose noise beyond any robot's: the poses read wrongly
     robot_position_mm_implausible: float = 10.0
+    downweighted_share_poor: float = 0.2  # a robust loss that weighs down this share of the observations ...
+    downweighted_share_failed: float = 0.5  # ... or most of them: the fit follows a minority of the data
 
 
 def evaluate_residuals(session: Session, calibration: Calibration) -> tuple[Residuals | None, np.ndarray]:
@@ -99,6 +101,12 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
         elif ratio > thresholds.noise_ratio_poor:
             poor.append(text + ": check --pixel-noise, lens distortion (--distortion) and the robot's pose "
                                "noise (--robot-noise)")
+        share = len(calibration.downweighted) / max(residuals.count, 1)
+        if share > thresholds.downweighted_share_poor:
+            text = (f"the robust loss weighs down {len(calibration.downweighted)} of {residuals.count} observations "
+                    f"({100 * share:.0f} %; the RMS of all is {residuals.rms_px:.3g} px): wrong correspondences, or a "
+                    "model that fits only part of the data; check the points (--overlays, --report)")
+            (failed if share > thresholds.downweighted_share_failed else poor).append(text)
     if fit is not None:
         poor += _fit_reasons(fit, thresholds)
         noise = fit.noise

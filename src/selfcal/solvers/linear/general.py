@@ -20,7 +20,7 @@ from selfcal.camera import Intrinsics
 from selfcal.errors import DegenerateError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.motions import MotionPlan
-from selfcal.result import Calibration, CalibrationWarning, WarningKind
+from selfcal.result import Calibration, CalibrationWarning, WarningKind, listed
 from selfcal.session import Session
 from selfcal.solvers.options import Method, Options
 from selfcal.solvers.judge.plan import check_linear_plan, session_warnings
@@ -78,8 +78,8 @@ def solve_linear(session: Session, plan: MotionPlan, options: Options = Options(
     unknown = [session.point_names[k] for k in range(session.n_points) if not np.isfinite(depths_ref[k])]
     if unknown:
         warnings.append(CalibrationWarning(
-            WarningKind.UNUSED_POINTS, f"point(s) {', '.join(unknown)} are not seen at the reference and after a "
-            "translation; the linear method does not use them"))
+            WarningKind.UNUSED_POINTS, f"{len(unknown)} point(s) ({listed(unknown)}) are not seen at the reference and "
+            "after a translation; the linear method does not use them"))
 
     usable = np.where(np.isfinite(depths_ref)[None, :, None], points[[m.index for m in rotating]], np.nan)
     pm, _ = solve_mount_translation(K_normalised, R_camera_flange, [(m.R, m.b_for_mount) for m in rotating],

@@ -27,7 +27,7 @@ from selfcal.fit_report import (Choice, LensChoice, NoiseEstimate, Outlier, Pred
                                 StartReport, VarianceComponent)
 from selfcal.motions import MotionPlan
 from selfcal.noise import Loss, NoiseModel
-from selfcal.result import CalibrationWarning, Downweighted, Residuals, Uncertainty, WarningKind
+from selfcal.result import CalibrationWarning, Downweighted, Residuals, Uncertainty, WarningKind, listed
 from selfcal.session import Session
 from selfcal.solvers.engine.lm import LMResult
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
@@ -138,9 +138,10 @@ def fit(session: Session, start: Start, spec: ModelSpec, noise: NoiseModel, ftol
     x0 = model.pack(K0, start.distortion, start.T_mount_camera, points0[used])
     warnings = start.warnings
     if not used.all():
+        unused = [session.point_names[k] for k in np.flatnonzero(~used)]
         warnings += (CalibrationWarning(
-            WarningKind.UNUSED_POINTS, "point(s) " + ", ".join(session.point_names[k] for k in np.flatnonzero(~used))
-            + " are seen at fewer than two stations; refinement does not use them"),)
+            WarningKind.UNUSED_POINTS, f"{len(unused)} point(s) ({listed(unused)}) are seen at fewer than two "
+            "stations; refinement does not use them"),)
     return Fit(model, lm(model, x0, noise, ftol), used, noise, start, warnings)
 
 
