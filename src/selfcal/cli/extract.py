@@ -49,10 +49,11 @@ NOTES_SHOWN = 20
 @click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default=None,
               help="Angle unit of CSV poses with Euler angles or rotation vectors.")
 @click.option("--detector", required=True, metavar="D",
-              help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS or "
-                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy].")
+              help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS, "
+                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy], aruco:DICT or apriltag:FAMILY "
+                   "(marker corners, id 4 * marker + corner; Kalibr's AprilGrid is apriltag:36h11).")
 @click.option("--points", default=None, metavar="SPEC",
-              help="auto:N, board corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
+              help="auto:N, board or marker corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
                    "[default: every board corner; auto:200 for features; auto:8 for other detectors].")
 @click.option("--mask", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
               help="features: regions to leave out, an image (black = excluded) or a .json/.yaml file "

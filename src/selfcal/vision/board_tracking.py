@@ -1,5 +1,5 @@
-"""Board corners as the points: corners by id in every image, the chessboard's numbering checked against
-the robot's motion. The board's geometry is never used, only the identity of its corners."""
+"""Board or marker corners as the points: corners by id in every image, the chessboard's numbering checked
+against the robot's motion. The board's geometry is never used, only the identity of its corners."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def _chosen_ids(corners_ref: np.ndarray, spec: PointsSpec, board, reference_name
     if spec.kind == "ids":
         for i in spec.ids:
             if not 0 <= i < board.n_corners:
-                raise InputError(f"--points: corner id {i} does not exist (the board has ids 0-{board.n_corners - 1})")
+                raise InputError(f"--points: corner id {i} does not exist (the ids are 0-{board.n_corners - 1})")
             if not seen_ref[i]:
                 raise InputError(f"{reference_name} (the reference image): corner {i} is not found")
         return list(spec.ids)
@@ -124,14 +124,15 @@ class BoardTracker:
         gray, ref, images = self.inputs.gray, self.inputs.ref, self.inputs.images
         board = self.detector.board
         corners = np.array([self.detector.detect(image) for image in gray])
-        notes = [f"image {images[s].name}: the board was not found" for s in range(len(gray))
+        missing = "no marker was found" if board.kind == "markers" else "the board was not found"
+        notes = [f"image {images[s].name}: {missing}" for s in range(len(gray))
                  if not np.isfinite(corners[s]).any()]
         if board.kind == "chessboard":
             corners = orient_chessboards(corners, ref, board.cols, board.rows)
             corners, more = check_chessboard_numbering(corners, self.inputs, board)
             notes += more
         if not np.all(np.isfinite(corners[ref]), axis=1).any():
-            raise InputError(f"{images[ref].name} (the reference image): the board was not found")
+            raise InputError(f"{images[ref].name} (the reference image): {missing}")
         ids = _chosen_ids(corners[ref], self.spec, board, images[ref].name)
         observed = corners[:, ids]
         status = [tuple(TrackStatus.OK if np.all(np.isfinite(p)) else TrackStatus.LOST for p in station)

@@ -8,7 +8,9 @@
 * ``features``: natural scene points (SIFT keypoints matched between the stations and bootstrapped through
   the robot's motion, :mod:`selfcal.vision.feature_tracking`): no board, no markers;
 * ``chessboard:COLSxROWS`` (inner corners) and ``charuco:COLSxROWS:SQUARE_MM:DICT``: board corners by id,
-  so that any two or more corners can serve as the "arbitrary" points (the board's geometry is not used).
+  so that any two or more corners can serve as the "arbitrary" points (the board's geometry is not used);
+* ``aruco:DICT`` and ``apriltag:FAMILY`` (Kalibr's AprilGrid is ``apriltag:36h11``): the four corners of every
+  marker in view, by id (``4 * marker + corner``, :mod:`selfcal.vision.markers`); no layout is needed.
 
 Points (``--points``): ``auto:N`` (N strong, well-spread points of the reference image; for ``features``
 the N tracks seen at the most stations, spread in the image and in depth), board corner ids (``0,475``), or
@@ -37,6 +39,7 @@ from selfcal.vision.progress import progress
 from selfcal.vision.board_tracking import BoardTracker
 from selfcal.vision.boards import BoardDetector, parse_board
 from selfcal.vision.feature_tracking import DEFAULT_COUNT, FeatureTracker
+from selfcal.vision.markers import MarkerDetector, parse_markers
 from selfcal.vision.masks import load_mask
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.status import TrackStatus
@@ -44,7 +47,8 @@ from selfcal.vision.image_files import read_image
 from selfcal.vision.tracking import (CandidateMatcher, PointTracker, TemplateMatcher, Tracker, Tracks, TrackingInput,
                                      parse_points_spec)
 
-DETECTORS = ("circles", "crosses", "template", "features", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT")
+DETECTORS = ("circles", "crosses", "template", "features", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT",
+             "aruco:DICT", "apriltag:FAMILY")
 
 
 @dataclass(frozen=True)
@@ -167,6 +171,8 @@ def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.nd
     tracker: PointTracker
     if detector.startswith(("chessboard:", "charuco:")):
         tracker = BoardTracker(inputs, BoardDetector(parse_board(detector)), parse_points_spec(points, board=True))
+    elif detector.startswith(("aruco:", "apriltag:")):
+        tracker = BoardTracker(inputs, MarkerDetector(parse_markers(detector)), parse_points_spec(points, board=True))
     elif detector == "features":
         tracker = FeatureTracker(inputs, parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False), mask)
     else:
