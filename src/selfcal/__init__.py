@@ -32,25 +32,43 @@ A session file on disk goes through :func:`load_session`; :func:`result_to_dict`
 ``selfcal solve --json`` prints.
 """
 
+from __future__ import annotations
+
+import importlib
+
 from selfcal._version import __version__
-from selfcal.camera import Distortion, DistortionModel, Intrinsics
-from selfcal.errors import DegenerateError, InputError, SelfcalError
-from selfcal.geometry import pose_to_transform, transform_to_pose
-from selfcal.io.result_file import load_result, result_to_dict, save_result
-from selfcal.io.session_file import load_session, write_session
-from selfcal.fit_report import FitReport
-from selfcal.motions import MotionKind, MotionPlan, Tolerances
-from selfcal.noise import Loss, NoiseModel, RobotNoise
-from selfcal.result import Calibration, CalibrationWarning, Method, Residuals, Uncertainty, Verdict, WarningKind
-from selfcal.session import Session, Setup, Station
-from selfcal.solvers import calibrate
-from selfcal.solvers.options import Options, Prior, RefineOptions
+
+#: Each public name and the module it comes from. They are imported on first use (PEP 562), so that
+#: ``import selfcal.errors`` or the command line's start does not import scipy and every solver.
+_PUBLIC = {
+    "Distortion": "selfcal.camera", "DistortionModel": "selfcal.camera", "Intrinsics": "selfcal.camera",
+    "DegenerateError": "selfcal.errors", "InputError": "selfcal.errors", "SelfcalError": "selfcal.errors",
+    "pose_to_transform": "selfcal.geometry", "transform_to_pose": "selfcal.geometry",
+    "load_result": "selfcal.io.result_file", "result_to_dict": "selfcal.io.result_file",
+    "save_result": "selfcal.io.result_file",
+    "load_session": "selfcal.io.session_file", "write_session": "selfcal.io.session_file",
+    "FitReport": "selfcal.fit_report",
+    "MotionKind": "selfcal.motions", "MotionPlan": "selfcal.motions", "Tolerances": "selfcal.motions",
+    "Loss": "selfcal.noise", "NoiseModel": "selfcal.noise", "RobotNoise": "selfcal.noise",
+    "Calibration": "selfcal.result", "CalibrationWarning": "selfcal.result", "Method": "selfcal.result",
+    "Residuals": "selfcal.result", "Uncertainty": "selfcal.result", "Verdict": "selfcal.result",
+    "WarningKind": "selfcal.result",
+    "Session": "selfcal.session", "Setup": "selfcal.session", "Station": "selfcal.session",
+    "calibrate": "selfcal.solvers",
+    "Options": "selfcal.solvers.options", "Prior": "selfcal.solvers.options",
+    "RefineOptions": "selfcal.solvers.options",
+}
+
+__all__ = ["__version__", *sorted(_PUBLIC)]
 
 
-__all__ = [
-    "__version__", "Calibration", "CalibrationWarning", "DegenerateError", "Distortion", "DistortionModel", "FitReport",
-    "InputError", "Intrinsics", "Loss", "Method", "MotionKind", "MotionPlan", "NoiseModel", "Options", "Prior",
-    "RefineOptions", "Residuals", "RobotNoise", "SelfcalError", "Session", "Setup", "Station", "Tolerances",
-    "Uncertainty", "Verdict", "WarningKind", "calibrate", "load_result", "load_session", "pose_to_transform",
-    "result_to_dict", "save_result", "transform_to_pose", "write_session",
-]
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'selfcal' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))

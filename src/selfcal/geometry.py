@@ -2,8 +2,9 @@
 
 Every transform is a 4x4 homogeneous matrix named ``T_<to>_<from>``: ``p_to = T_to_from @ p_from``, so
 compositions cancel (``T_base_camera = T_base_flange @ T_flange_camera``). Stacks are ``(N, 4, 4)``.
-All rotation conversions go through :mod:`scipy.spatial.transform`; ``docs/conventions.md`` maps each
-pose convention to the vendors and tools that use it.
+All rotation conversions go through :mod:`scipy.spatial.transform`, imported where it is used (it takes 0.4 s,
+more than ``selfcal export`` needs in all); ``docs/conventions.md`` maps each pose convention to the vendors and
+tools that use it.
 """
 
 from __future__ import annotations
@@ -12,10 +13,14 @@ import re
 import warnings
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from selfcal.errors import InputError, InputWarning
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
 
 #: Vendor pose formats and the generic convention each one is (see docs/conventions.md for sources).
 VENDOR_ALIASES: dict[str, str] = {
@@ -161,12 +166,14 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)``."""
+    from scipy.spatial.transform import Rotation
     phi = np.asarray(phi, dtype=float)
     return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float | np.ndarray:
     """Geodesic angle of rotations ``(..., 3, 3)`` in degrees."""
+    from scipy.spatial.transform import Rotation
     rotation = np.asarray(rotation, dtype=float)
     flat = rotation.reshape(-1, 3, 3)
     angles = np.degrees(np.linalg.norm(Rotation.from_matrix(flat).as_rotvec(), axis=-1))
@@ -179,6 +186,7 @@ def rotation_difference_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> f
 
 
 def _checked_rotation_from_matrix(matrix: np.ndarray, repairs: list[float] | None) -> Rotation:
+    from scipy.spatial.transform import Rotation
     R = matrix[:3, :3]
     if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
         raise InputError(f"the last row of a 4x4 pose must be [0, 0, 0, 1], got {matrix[3].tolist()}")
@@ -266,6 +274,7 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
     if convention.kind != "matrix" and np.abs(values[3:]).max() > MAX_POSE_ANGLE:
         raise InputError(f"the pose's rotation part {values[3:].tolist()} has a value beyond {MAX_POSE_ANGLE:g}: "
                          "not an angle nor a quaternion; check the pose convention and the angle unit")
+    from scipy.spatial.transform import Rotation
     if convention.kind == "matrix":
         matrix = values.reshape(4, 4)
         rotation = _checked_rotation_from_matrix(matrix, repairs)
@@ -297,11 +306,39 @@ def transform_to_pose(T: np.ndarray, convention: PoseConvention | str, *, degree
         T = invert_transform(T)
     if convention.kind == "matrix":
         return T.reshape(16).tolist()
-    rotation = Rotation.from_matrix(T[:3, :3])
     if convention.kind in ("quat_wxyz", "quat_xyzw"):
-        rest = rotation.as_quat(canonical=True, scalar_first=convention.kind == "quat_wxyz")
-    elif convention.kind == "rotvec":
-        rest = rotation.as_rotvec(degrees=degrees)
+        rest = quaternion_xyzw(T[:3, :3])
+        if convention.kind == "quat_wxyz":
+            rest = np.roll(rest, 1)
     else:
-        rest = rotation.as_euler(convention.euler_seq, degrees=degrees)
+        from scipy.spatial.transform import Rotation
+
+        rotation = Rotation.from_matrix(T[:3, :3])
+        if convention.kind == "rotvec":
+            rest = rotation.as_rotvec(degrees=degrees)
+        else:
+            rest = rotation.as_euler(convention.euler_seq, degrees=degrees)
     return [*T[:3, 3].tolist(), *np.asarray(rest).tolist()]
+
+
+def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix ``(3, 3)``.
+
+    The same branch-by-largest-element formula as scipy's ``Rotation.from_matrix(R).as_quat(canonical=True)``
+    (``tests/core/test_geometry.py`` checks the two agree), written here because the ROS exports need nothing
+    else of scipy.spatial, which takes longer to import than ``selfcal export`` takes in all.
+    """
+    R = np.asarray(R, dtype=float)
+    trace = np.trace(R)
+    choice = int(np.argmax([R[0, 0], R[1, 1], R[2, 2], trace]))
+    q = np.empty(4)
+    if choice == 3:
+        q[:] = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1], 1.0 + trace
+    else:
+        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
+        q[i] = 1.0 - trace + 2.0 * R[i, i]
+        q[j] = R[j, i] + R[i, j]
+        q[k] = R[k, i] + R[i, k]
+        q[3] = R[k, j] - R[j, k]
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 or (q[3] == 0 and q[np.flatnonzero(q)[0]] < 0) else q

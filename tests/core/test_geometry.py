@@ -8,8 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from helpers import ALL_CONVENTIONS
 from selfcal.errors import InputError
-from selfcal.geometry import (invert_transform, parse_pose_convention, pose_to_transform, rotation_angle_deg,
-                              transform_to_pose)
+from selfcal.exports.common import rpy
+from selfcal.geometry import (invert_transform, parse_pose_convention, pose_to_transform, quaternion_xyzw,
+                              rotation_angle_deg, transform_to_pose)
 
 
 def Rx(a):
@@ -139,3 +140,32 @@ def test_rounded_quaternion_is_accepted_and_normalised():
     q = np.array([0.7071, 0.7071, 0.0, 0.0])  # as a controller prints it: four decimals
     T = pose_to_transform([0, 0, 0, *q], "xyz_quat_wxyz", degrees=True)
     assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-14)
+
+
+def special_rotations() -> np.ndarray:
+    """Random rotations, and those where a formula branches: the identity, half turns about each axis and
+    about diagonals (a zero scalar part), and URDF's gimbal lock (pitch +-90 deg)."""
+    half_turns = Rotation.from_rotvec(np.pi * np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, -1, 1],
+                                                        [1, 1, 1]]) / np.linalg.norm([[1, 0, 0], [0, 1, 0],
+                                                        [0, 0, 1], [1, 1, 0], [0, -1, 1], [1, 1, 1]], axis=1)[:, None])
+    locked = Rotation.from_euler("xyz", [[0.3, np.pi / 2, -0.2], [0.3, -np.pi / 2, 0.5]])
+    rotations = [Rotation.identity(), *half_turns, *locked, *Rotation.random(2000, rng=np.random.default_rng(8))]
+    return np.array([r.as_matrix() for r in rotations])
+
+
+def test_quaternion_agrees_with_scipy():
+    """quaternion_xyzw exists so that the ROS exports start without scipy.spatial; it must give scipy's answer."""
+    for R in special_rotations():
+        expected = Rotation.from_matrix(R).as_quat(canonical=True)
+        assert np.allclose(quaternion_xyzw(R), expected, atol=1e-12), R
+
+
+def test_urdf_rpy_rebuilds_the_rotation_and_agrees_with_scipy():
+    for R in special_rotations():
+        T = np.eye(4)
+        T[:3, :3] = R
+        roll, pitch, yaw = rpy(T)
+        assert np.allclose(Rotation.from_euler("xyz", [roll, pitch, yaw]).as_matrix(), R, atol=1e-9)
+        if abs(abs(pitch) - np.pi / 2) > 1e-3:
+            difference = np.subtract([roll, pitch, yaw], Rotation.from_matrix(R).as_euler("xyz"))
+            assert np.allclose(np.angle(np.exp(1j * difference)), 0.0, atol=1e-9)  # pi and -pi are one angle

@@ -6,6 +6,7 @@ be computed (one line on stderr), 3 an internal error.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import warnings
@@ -43,7 +44,38 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 _python_show_warning = warnings.showwarning
 
 
+#: Every command, in the order ``selfcal --help`` lists them, with the one line it shows. A command's module is
+#: imported only when the command runs or is asked for its help, so that ``selfcal --help`` and a command that
+#: needs little (``export``) do not pay for scipy, OpenCV and the solvers (docs/benchmarks.md, the CLI start).
+COMMANDS = {
+    "solve": "Calibrate from one or more session files.",
+    "validate": "Predict held-out stations: cross-validation by station.",
+    "export": "Write a calibration for OpenCV, ROS, MoveIt, Kalibr or mrcal.",
+    "report": "Write an HTML report: parameters, verdict, residuals, pictures.",
+    "plan": "Plan and check the robot's stations before it moves.",
+    "extract": "Detect and track points in images or a ROS bag; write a session.",
+    "simulate": "Write a simulated session and its true calibration.",
+    "demo": "Solve the paper's scene, then a rendered cell from its images.",
+    "experiment": "Reproduce the paper's experiments against the Cramér-Rao bound.",
+}
+
+
 class _Group(click.Group):
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        command = getattr(importlib.import_module(f"selfcal.cli.{name}"), name)
+        command.short_help = COMMANDS[name]
+        return command
+
+    def format_commands(self, ctx, formatter):
+        """The command list from :data:`COMMANDS`, without importing any command."""
+        with formatter.section("Commands"):
+            formatter.write_dl(list(COMMANDS.items()))
+
     def invoke(self, ctx):
         try:
             with warnings.catch_warnings():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from selfcal.camera import Intrinsics
 from selfcal.geometry import invert_transform, rotation_difference_deg, transform_to_pose
@@ -14,6 +13,7 @@ _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
 
 
 def _rotvec_deg(T: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
     return Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
 
 

@@ -6,7 +6,6 @@ in metres.
 
 from __future__ import annotations
 
-from scipy.spatial.transform import Rotation
 
 from selfcal.exports.common import (ExportOptions, mount_words, comment_block, describe, hand_eye, numbers, require_image_size,
                                     require_no_skew)
@@ -30,6 +29,8 @@ def kalibr(calibration: Calibration, options: ExportOptions) -> str:
 
 def mrcal(calibration: Calibration, options: ExportOptions) -> str:
     width, height = require_image_size(calibration, "mrcal")
+    from scipy.spatial.transform import Rotation
+
     require_no_skew(calibration, "mrcal's LENSMODEL_OPENCV4")
     i = calibration.intrinsics
     T_camera_parent = invert_transform(hand_eye(calibration, options))

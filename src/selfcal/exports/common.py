@@ -13,7 +13,6 @@ import re
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from selfcal._version import __version__
 from selfcal.errors import InputError
@@ -119,7 +118,12 @@ def quaternion_xyzw(T: np.ndarray) -> list[float]:
 def rpy(T: np.ndarray) -> list[float]:
     """URDF's roll, pitch, yaw in radians: rotations about the fixed x, then y, then z axes
     (``R = Rz(yaw) Ry(pitch) Rx(roll)``)."""
-    return Rotation.from_matrix(T[:3, :3]).as_euler("xyz").tolist()
+    R = np.asarray(T, dtype=float)[:3, :3]
+    cos_pitch = np.hypot(R[0, 0], R[1, 0])
+    pitch = np.arctan2(-R[2, 0], cos_pitch)  # not arcsin: that loses half the digits near +-90 deg
+    if cos_pitch < 1e-9:  # gimbal lock: only roll - yaw (pitch +90) or roll + yaw is defined
+        return [float(np.arctan2(-R[1, 2], R[1, 1])), float(pitch), 0.0]
+    return [float(np.arctan2(R[2, 1], R[2, 2])), float(pitch), float(np.arctan2(R[1, 0], R[0, 0]))]
 
 
 def require_usable(calibration: Calibration, options: ExportOptions) -> None:

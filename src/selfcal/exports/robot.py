@@ -11,7 +11,6 @@ import numpy as np
 
 from selfcal.exports.common import ExportOptions, hand_eye
 from selfcal.geometry import parse_pose_convention
-from selfcal.io.pose_files import pose_csv_text
 from selfcal.result import Calibration
 
 
@@ -21,6 +20,8 @@ def pose_degrees(convention: str) -> bool:
 
 
 def pose(calibration: Calibration, options: ExportOptions, convention: str) -> str:
+    from selfcal.io.pose_files import pose_csv_text  # here: the other exports start without the pose readers
+
     unit = options.length_unit or calibration.length_unit
     T = hand_eye(calibration, options, unit)
     return pose_csv_text([f"T_{options.parent_frame}_{options.child_frame}_{unit}"], np.array([T]), convention,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import shlex
-from xml.sax.saxutils import escape
+from html import escape
 
 import numpy as np
 
@@ -46,10 +46,15 @@ def _transform_yaml(t: list[float], q: list[float]) -> str:
             + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
 
 
+def _xml_text(text: str) -> str:
+    """``&``, ``<`` and ``>`` escaped, as XML text needs (html's, not xml.sax's: that one imports urllib and ssl)."""
+    return escape(text, quote=False)
+
+
 def _xml_comments(lines: list[str]) -> str:
     """Lines as XML comments: one line each, no ``--`` inside (XML forbids it there), ``&`` and ``<`` as entities
     (a comment holds no markup; this keeps a consumer that mishandles comments safe too)."""
-    return "".join(f"<!-- {escape(one_line(line)).replace('--', '- -')} -->\n" for line in lines)
+    return "".join(f"<!-- {_xml_text(one_line(line)).replace('--', '- -')} -->\n" for line in lines)
 
 
 def camera_info(calibration: Calibration, options: ExportOptions) -> str:
@@ -150,7 +155,7 @@ def moveit1(calibration: Calibration, options: ExportOptions) -> str:
         "The rpy below uses the extrinsic XYZ convention (as in a URDF), radians",
         f'xyz="{" ".join(map(_g, t))}" rpy="{" ".join(map(_g, rpy(T)))}"']
     node = options.child_frame.replace("/", "_") + "_broadcaster"  # a node name holds no /
-    arguments = escape(" ".join(_ros1_arguments(t, q, options)), {'"': "&quot;"})
+    arguments = _xml_text(" ".join(_ros1_arguments(t, q, options))).replace('"', "&quot;")
     return ("<launch>\n" + _xml_comments(notes)
             + f'<node pkg="tf2_ros" type="static_transform_publisher" name="{node}"\n'
             + f'      args="{arguments}" />\n</launch>\n')

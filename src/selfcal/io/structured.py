@@ -2,41 +2,41 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from pathlib import Path
-
-import yaml
 
 from selfcal.errors import InputError
 from selfcal.io.output import write_text
 
 
-_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's C parser where available
+@functools.cache
+def _strict_loader() -> type:
+    """YAML's safe loader (libyaml's C parser where available) that refuses a key given twice in one mapping
+    (plain YAML keeps the last) and a key that is not text (every key of a selfcal file is a name, as in JSON).
+    Made on first use, so that reading JSON does not import YAML."""
+    import yaml
 
+    class StrictLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if not isinstance(key, str):
+                    raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is not text; quote it "
+                                                            f"('{key}') or use a name", key_node.start_mark)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice in one "
+                                                            "mapping", key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
 
-class _StrictLoader(_Loader):
-    """YAML's safe loader that refuses a key given twice in one mapping (plain YAML keeps the last) and a key that
-    is not text (every key of a selfcal file is a name, as in JSON)."""
-
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if not isinstance(key, str):
-                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is not text; quote it "
-                                                        f"('{key}') or use a name", key_node.start_mark)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice in one "
-                                                        "mapping", key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-# YAML 1.1 reads 1e-3 (an exponent without a dot) as a string; read it as the number it is (YAML 1.2, JSON).
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
+    # YAML 1.1 reads 1e-3 (an exponent without a dot) as a string; read it as the number it is (YAML 1.2, JSON).
+    StrictLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."))
+    return StrictLoader
 
 
 def _unique_keys(pairs: list[tuple]) -> dict:
@@ -88,8 +88,10 @@ def read_structured_file(path: str | Path) -> object:
             raise InputError(f"{path}: {_value_error(error)}") from None
         except RecursionError:
             raise InputError(f"{path}: nested too deeply to be a selfcal file") from None
+    import yaml
+
     try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a safe loader, see _StrictLoader
+        return yaml.load(text, Loader=_strict_loader())  # noqa: S506 - a safe loader, see _strict_loader
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -107,5 +109,7 @@ def write_structured_file(data: object, path: str | Path) -> None:
     if path.suffix.lower() == ".json":
         text = json.dumps(data, indent=1) + "\n"
     else:
+        import yaml
+
         text = yaml.safe_dump(data, default_flow_style=None, sort_keys=False, width=120)
     write_text(path, text)

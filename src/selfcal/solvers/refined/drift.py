@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
+from scipy.special import chdtrc  # the chi-square survival function, without scipy.stats (0.5 s to import)
 
 from selfcal.errors import DegenerateError, InputError
 from selfcal.fit_report import Prediction, StartKind, StartReport
@@ -106,7 +106,7 @@ def _lens_test(calibration: Calibration, recalibrated: Fit, K: np.ndarray, lens,
     if stored is not None and np.all(np.isfinite(stored.covariance)):
         order = [stored.names.index(name) for name in model.spec.calibration_names[:n_lens]]
         C = C + stored.covariance[np.ix_(order, order)]
-    return float(chi2.sf(float(d @ np.linalg.solve(C, d)), n_lens))
+    return float(chdtrc(n_lens, float(d @ np.linalg.solve(C, d))))
 
 
 def _change_covariance(calibration: Calibration, session: Session, observations: Observations, K: np.ndarray,
@@ -177,7 +177,7 @@ def check_drift(calibration: Calibration, session: Session, *, pixel_noise_px: f
     d = np.concatenate([free.x[free.model.s_rotation], T_now[:3, 3] - T[:3, 3]])  # rad about the camera axes, length
     C = _change_covariance(calibration, session, observations, K, lens, T, T_now, free.model.points(free.x), variance)
     statistic = float(d @ np.linalg.solve(C, d))
-    p_value = float(chi2.sf(statistic, 6))
+    p_value = float(chdtrc(6, statistic))
     scale = np.r_[np.full(3, np.degrees(1.0)), np.ones(3)]
     covariance = C * np.outer(scale, scale)  # deg, length
     change = T_now[:3, 3] - T[:3, 3]
