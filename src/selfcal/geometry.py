@@ -167,6 +167,7 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)``."""
     from scipy.spatial.transform import Rotation
+
     phi = np.asarray(phi, dtype=float)
     return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
 

@@ -15,6 +15,7 @@ import yaml
 from selfcal.errors import InputError
 from selfcal.exports import FORMATS, ExportOptions, export
 from selfcal.result import Verdict
+from selfcal.session import Setup
 from test_exports import make_calibration
 
 #: Text that ends a comment, a string or an element in one language or another.
@@ -63,6 +64,14 @@ def test_hostile_text_in_a_result_reaches_no_export_as_structure(format_name):
 def test_names_outside_ros_rules_are_refused_naming_the_rule(name, field):
     with pytest.raises(InputError, match="is not a ROS name: letters, digits and _"):
         ExportOptions(**{field: name})
+
+
+@pytest.mark.parametrize("parent, child, setup", [("tool0", "tool0", "eye-in-hand"), (None, "tool0", "eye-in-hand"),
+                                                   (None, "base_link", "eye-to-hand")])
+def test_a_camera_frame_equal_to_its_parent_is_refused(parent, child, setup):
+    calibration = make_calibration(setup=Setup(setup))
+    with pytest.raises(InputError, match="--parent and --child are both .*a loop in tf"):
+        export(calibration, "urdf", ExportOptions(parent=parent, child=child))
 
 
 def test_ros_names_pass_and_the_printed_commands_split_into_the_expected_arguments():

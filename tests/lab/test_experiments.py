@@ -29,7 +29,7 @@ def image_noise_run(tmp_path_factory):
     document = out / "doc.md"
     document.write_text("# Doc\n\n<!-- generated: start -->\nold\n<!-- generated: end -->\n\nafter\n")
     result = CliRunner().invoke(cli, ["experiment", "image-noise", "--trials", "6", "--seed", "3", "--out", str(out),
-                                      "--no-progress", "--update-doc", str(document)])
+                                      "--no-progress", "--update-doc", str(document), "--jobs", "2"])
     assert result.exit_code == 0, result.output
     return out, document
 
@@ -44,6 +44,15 @@ def test_results_csv_has_a_row_per_level_method_and_parameter(image_noise_run):
     assert all(r["experiment"] == "image-noise" for r in rows)
     for r in rows:
         assert float(r["p95"]) >= float(r["median"]) >= 0 and float(r["rms"]) > 0
+
+
+def test_the_numbers_do_not_depend_on_the_processes(image_noise_run, tmp_path):
+    """The fixture's run calibrates its trials in a pool of the cores available; one process gives the same file."""
+    out, _ = image_noise_run
+    result = CliRunner().invoke(cli, ["experiment", "image-noise", "--trials", "6", "--seed", "3", "--out",
+                                      str(tmp_path), "--no-progress", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "results.csv").read_text() == (out / "results.csv").read_text()
 
 
 def test_bound_column_agrees_with_an_independent_finite_difference_computation(image_noise_run):

@@ -61,6 +61,24 @@ def test_one_wrong_correspondence_is_found_named_and_left_out():
     assert calibration.residuals.count == reference.residuals.count - 1
 
 
+@pytest.mark.parametrize("value_px", [1e5, 1e7, 1e9, -3e4])
+def test_a_number_far_outside_the_image_is_left_out_before_it_spoils_the_start(value_px):
+    """A typing slip or a detector's sentinel: once this failed the calibration (singular normal matrix)."""
+    rng, world, clean = draw(11)
+    points = clean.points_px.copy()
+    points[2, 1] = [value_px, 300.0]
+    bad = Session.from_arrays(clean.T_base_flange, points, length_unit="mm", image_size=clean.image_size)
+    calibration, reference = calibrate(bad), calibrate(clean)
+    assert calibration.verdict == reference.verdict != "failed", calibration.verdict_reasons
+    outliers = calibration.fit.outliers
+    assert (outliers[0].station, outliers[0].point) == (bad.names[2], bad.point_names[1])
+    assert any("lies far outside the" in w.message and "it is left out" in w.message for w in calibration.warnings)
+    for name in ("fu", "translation_x", "translation_y", "translation_z"):
+        difference = errors_of(calibration.K, calibration.T_flange_camera, world)[name] - \
+            errors_of(reference.K, reference.T_flange_camera, world)[name]
+        assert abs(difference) < reference.uncertainty.std[name], name
+
+
 def test_clean_sessions_raise_no_alarm_and_outliers_reach_the_json(tmp_path):
     for seed in range(20, 30):
         assert calibrate(draw(seed)[2]).fit.outliers == ()

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from selfcal.errors import InputError
+from selfcal.parallel import available_cores
 from selfcal.solvers.options import Method
 
 #: The keys of ``selfcal.lab.series.EXPERIMENTS`` (a test keeps them equal), written here so that loading the
@@ -25,8 +26,11 @@ EXPERIMENT_NAMES = ("image-noise", "motion-noise", "depth-offset", "vs-opencv", 
               help="Folder for results.csv, tables.md and the plots.")
 @click.option("--update-doc", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="Also replace the generated tables of this Markdown file (docs/experiments.md).")
+@click.option("--jobs", type=click.IntRange(min=1), default=None,
+              help="Processes that calibrate the trials (the numbers do not change with it). [default: the cores "
+                   "available]")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def experiment(name, trials, methods, seed, out, update_doc, no_progress):
+def experiment(name, trials, methods, seed, out, update_doc, jobs, no_progress):
     """Reproduce the paper's experiments against the Cramér-Rao bound, and compare with OpenCV.
 
     \b
@@ -44,6 +48,6 @@ def experiment(name, trials, methods, seed, out, update_doc, no_progress):
     if name in ("vs-opencv", "all") and "opencv" not in chosen:
         chosen = (*chosen, "opencv")
     rows = run_experiments(name, trials=trials, methods=chosen, seed=seed, out=out, progress=not no_progress,
-                           document=update_doc)
+                           document=update_doc, jobs=jobs or available_cores())
     click.echo(f"wrote {out / 'results.csv'} ({len(rows)} rows), {out / 'tables.md'} and the plots"
                + (f"; updated {update_doc}" if update_doc else ""))

@@ -92,9 +92,14 @@ class ExportOptions:
     def for_calibration(self, calibration: Calibration) -> ExportOptions:
         """These options with the parent frame defaulting to the calibration's mount: ``base_link`` for a fixed
         camera (eye-to-hand), ``tool0`` for one on the flange."""
+        options = self
         if self.parent is None and calibration.setup == Setup.EYE_TO_HAND:
-            return replace(self, parent="base_link")
-        return self
+            options = replace(self, parent="base_link")
+        if options.parent_frame == options.child_frame:
+            raise InputError(f"--parent and --child are both {options.parent_frame!r}: the camera's frame must differ "
+                             f"from the {'base' if calibration.setup == Setup.EYE_TO_HAND else 'flange'} frame it "
+                             "hangs from (a transform from a frame to itself is a loop in tf)")
+        return options
 
 
 def mount_words(calibration: Calibration) -> str:

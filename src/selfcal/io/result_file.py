@@ -166,7 +166,8 @@ def result_problem(calibration: Calibration) -> tuple[str, str] | None:
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         return mount, "a 4 x 4 matrix of finite numbers"
     R = T[:3, :3]
-    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if (np.abs(R).max() > 2 or not np.allclose(T[3], [0, 0, 0, 1])  # a rotation's entries are within [-1, 1]
+            or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0):
         return mount, "a rigid transform (an orthonormal rotation, last row 0 0 0 1)"
     if not isinstance(calibration.length_unit, str) or calibration.length_unit not in LENGTH_UNITS_IN_MM:
         return "units.length", "mm or m"

@@ -10,10 +10,17 @@ vector of ``R_true^T R_est`` about the camera axes (degrees) and its angle; the 
 length. The same quantities are what
 :class:`~selfcal.result.Uncertainty` reports, so errors, standard errors and the Cramér-Rao
 bound line up parameter by parameter.
+
+Trials run per trial can run in a process pool (:func:`trial_pool`): each trial's noisy observations are drawn
+before, in the parent, so the results are the same whatever the number of processes.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+from collections.abc import Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +42,9 @@ SCALARS = ("fu", "fv", "skew", "u0", "v0", "rotation_x_deg", "rotation_y_deg", "
            "translation_x", "translation_y", "translation_z")
 #: Every reported quantity: the scalars, the rotation angle and the translation length.
 QUANTITIES = (*SCALARS, "rotation_deg", "translation")
+#: Trials sent to a worker of the pool at a time: few enough that the progress bar moves, enough that sending
+#: them costs nothing next to calibrating them.
+TRIALS_PER_TASK = 4
 #: The batched form of the linear methods.
 BATCHED = {Method.SUN2017: solve_sun2017_batch, Method.LINEAR: solve_linear_batch}
 
@@ -96,7 +106,7 @@ class LevelResult:
 
 
 def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, methods: dict,
-               planned_roles: bool = False, progress=lambda: None) -> dict[str, TrialResults]:
+               planned_roles: bool = False, progress=lambda: None, pool: Executor | None = None) -> dict[str, TrialResults]:
     """Calibrate every trial of a batch with every method.
 
     Parameters
@@ -117,6 +127,8 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
         classifying each trial's recorded poses.
     progress : callable
         Called once per trial of a method run per trial.
+    pool : concurrent.futures.Executor, optional
+        Where the trials run per trial are calibrated (:func:`trial_pool`); in this process without one.
 
     Returns
     -------
@@ -139,20 +151,47 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
             result.errors = [errors_of(K[b], T[b], worlds[b % len(worlds)]) for b in np.flatnonzero(good)]
             result.failures = int((~good).sum())
             continue
-        for b in range(len(points)):
-            world = worlds[b % len(worlds)]
-            session = world.session_of(points[b], poses[b])
-            try:
-                calibration = METHODS[method](session, MotionPlan.of(session, options.tolerances), options)
-            except SelfcalError:
+        tasks = [(method, options, worlds[b % len(worlds)], points[b], poses[b]) for b in range(len(points))]
+        outcomes = (map(_calibrate_trial, tasks) if pool is None
+                    else pool.map(_calibrate_trial, tasks, chunksize=TRIALS_PER_TASK))
+        for outcome in outcomes:
+            progress()
+            if outcome is None:
                 result.failures += 1
                 continue
-            finally:
-                progress()
-            result.errors.append(errors_of(calibration.K, calibration.T_mount_camera, world))
-            if calibration.uncertainty is not None:
-                result.std_errors.append(bound_of(calibration.uncertainty))
+            result.errors.append(outcome[0])
+            if outcome[1] is not None:
+                result.std_errors.append(outcome[1])
     return results
+
+
+def _calibrate_trial(task: tuple) -> tuple[dict[str, float], dict[str, float] | None] | None:
+    """One trial of :func:`run_trials`: its errors and standard errors, or None when the method refuses it."""
+    method, options, world, points, poses = task
+    session = world.session_of(points, poses)
+    try:
+        calibration = METHODS[method](session, MotionPlan.of(session, options.tolerances), options)
+    except SelfcalError:
+        return None
+    std = None if calibration.uncertainty is None else bound_of(calibration.uncertainty)
+    return errors_of(calibration.K, calibration.T_mount_camera, world), std
+
+
+@contextmanager
+def trial_pool(jobs: int) -> Iterator[Executor | None]:
+    """Processes for :func:`run_trials`, or None for one: ``jobs`` workers started by a fork server that has
+    imported the solvers (spawned where there is no fork server), so that a worker starts in milliseconds and
+    forks no thread of the parent's."""
+    if jobs <= 1:
+        yield None
+        return
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload([__name__])
+    else:
+        context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(jobs, mp_context=context) as pool:
+        yield pool
 
 
 def simulate_trials(world: World, *, methods: dict, trials: int, rng: np.random.Generator,

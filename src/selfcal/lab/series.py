@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,22 +45,22 @@ PAPER_TABLE_III = {
 }
 
 
-def _run_paper(bound, worlds, points, poses, methods, refined_options, progress) -> LevelResult:
+def _run_paper(bound, worlds, points, poses, methods, refined_options, progress, pool) -> LevelResult:
     """selfcal's methods on a batch of the paper's scene: the linear ones batched with the planned roles."""
     chosen = {m: (refined_options if m == "refined" else {}) for m in ("sun2017", "linear", "refined") if m in methods}
-    return LevelResult(run_trials(worlds, points, poses, methods=chosen, planned_roles=True, progress=progress),
-                       bound)
+    return LevelResult(run_trials(worlds, points, poses, methods=chosen, planned_roles=True, progress=progress,
+                                  pool=pool), bound)
 
 
-def run_image_noise(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+def run_image_noise(level: float, *, trials: int, methods, rng: np.random.Generator, progress, pool) -> LevelResult:
     """Section IV-A: Gaussian noise of ``level`` px on the image points."""
     world = paper_world()
     points, poses = noisy_observations(world, trials, rng, image_noise_px=level)
     return _run_paper(world_bound(world, image_noise_px=level), [world], points, poses, methods,
-                      {"skew": True, "pixel_noise_px": level}, progress)
+                      {"skew": True, "pixel_noise_px": level}, progress, pool)
 
 
-def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng, progress) -> LevelResult:
+def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng, progress, pool) -> LevelResult:
     world = paper_world()
     points, poses = noisy_observations(world, trials, rng, motion_noise_mm=position, rotation_noise_deg=rotation)
     # Tolerances wide enough that noisy records keep their planned roles (as a user would set them).
@@ -70,7 +71,7 @@ def _run_motion_noise(position: float, rotation: float, *, trials, methods, rng,
         robot = (max(position, 1e-4), max(rotation, 1e-4))
         options["robot_noise"] = robot
         bound = world_bound(world, image_noise_px=1e-3, robot_noise=robot)
-    return _run_paper(bound, [world], points, poses, methods, options, progress)
+    return _run_paper(bound, [world], points, poses, methods, options, progress, pool)
 
 
 def run_motion_noise(level: float, **kwargs) -> LevelResult:
@@ -83,18 +84,18 @@ def run_motion_noise_rotation(level: float, **kwargs) -> LevelResult:
     return _run_motion_noise(0.0, level, **kwargs)
 
 
-def run_depth_offset(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+def run_depth_offset(level: float, *, trials: int, methods, rng: np.random.Generator, progress, pool) -> LevelResult:
     """Section IV-C: Gaussian noise of ``level`` mm on the depth of P1."""
     offsets = rng.normal(0.0, level, trials)
     worlds = [paper_world(depth_offset_mm=o) for o in offsets]
     points = np.stack([w.project() for w in worlds])
     poses = np.broadcast_to(worlds[0].T_base_flange, (trials, *worlds[0].T_base_flange.shape)).copy()
-    return _run_paper(None, worlds, points, poses, methods, {"skew": True, "pixel_noise_px": 0.01}, progress)
+    return _run_paper(None, worlds, points, poses, methods, {"skew": True, "pixel_noise_px": 0.01}, progress, pool)
 
 
-def run_vs_opencv(level: float, *, trials: int, methods, rng: np.random.Generator, progress) -> LevelResult:
+def run_vs_opencv(level: float, *, trials: int, methods, rng: np.random.Generator, progress, pool) -> LevelResult:
     """``vs-opencv``: ``level`` is the number of stations."""
-    return run_vs_opencv_level(int(level), trials=trials, methods=methods, rng=rng, progress=progress)
+    return run_vs_opencv_level(int(level), trials=trials, methods=methods, rng=rng, progress=progress, pool=pool)
 
 
 @dataclass(frozen=True)
@@ -134,11 +135,12 @@ def statistics(values: np.ndarray, bound: float | None) -> dict[str, float]:
 
 
 def run_level(series: str, level: float, *, trials: int, methods, rng: np.random.Generator,
-              progress=lambda: None) -> LevelResult:
-    """Every method at one level of one series."""
+              progress=lambda: None, pool: Executor | None = None) -> LevelResult:
+    """Every method at one level of one series (the trials run per trial in ``pool``, see
+    :func:`~selfcal.lab.montecarlo.trial_pool`)."""
     if series not in SERIES:
         raise InputError(f"unknown series {series!r}; the series are {', '.join(SERIES)}")
-    return SERIES[series].run(level, trials=trials, methods=methods, rng=rng, progress=progress)
+    return SERIES[series].run(level, trials=trials, methods=methods, rng=rng, progress=progress, pool=pool)
 
 
 def rows_of(series: str, level: float, result: LevelResult) -> list[dict]:

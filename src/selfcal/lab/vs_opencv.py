@@ -15,12 +15,14 @@ image noise and the flange poses with robot noise (:data:`VS_OPENCV_NOISE`), the
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.geometry import make_transform
-from selfcal.lab.montecarlo import LevelResult, TrialResults, errors_of, run_trials, world_bound
-from selfcal.lab.opencv_board import HAND_EYE_METHODS, NO_DISTORTION, calibrate_with_board
+from selfcal.lab.montecarlo import TRIALS_PER_TASK, LevelResult, TrialResults, errors_of, run_trials, world_bound
+from selfcal.lab.opencv_board import HAND_EYE_METHODS, NO_DISTORTION, BoardCalibration, calibrate_with_board
 from selfcal.motions import Tolerances
 from selfcal.noise import RobotNoise
 from selfcal.sim.paper import paper_world
@@ -69,7 +71,8 @@ def board_world(stations: int, *, seed: int = 5) -> tuple[World, np.ndarray]:
     return world, object_points
 
 
-def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.Generator, progress=lambda: None):
+def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.Generator, progress=lambda: None,
+                        pool: Executor | None = None):
     """Every method at one station count; see the module docstring."""
     image_noise, position_noise, rotation_noise = VS_OPENCV_NOISE
     world, object_points = board_world(stations)
@@ -80,13 +83,13 @@ def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.G
     selfcal = {"sun2017": {}, "linear": {}, "refined": {"skew": True, "pixel_noise_px": image_noise, "robot_noise": robot}}
     chosen = {name: {"tolerances": VS_OPENCV_TOLERANCES, **options} for name, options in selfcal.items()
               if name in methods}
-    result.methods.update(run_trials([world], points, poses, methods=chosen))
+    result.methods.update(run_trials([world], points, poses, methods=chosen, pool=pool))
     wanted_opencv = [m for m in OPENCV_METHODS if m in methods or "opencv" in methods]
     for name in wanted_opencv:
         result.methods[name] = TrialResults()
-    for b in range(trials if wanted_opencv else 0):
-        board = calibrate_with_board(points[b], object_points, poses[b], world.image_size, flags=NO_DISTORTION,
-                                     board_poses_by_pnp=True)
+    tasks = [(points[b], object_points, poses[b], world.image_size) for b in range(trials if wanted_opencv else 0)]
+    boards = map(_board_trial, tasks) if pool is None else pool.map(_board_trial, tasks, chunksize=TRIALS_PER_TASK)
+    for board in boards:
         for name in wanted_opencv:
             T_flange_camera = board.T_flange_camera[name.removeprefix("opencv-")]
             if T_flange_camera is None:
@@ -95,3 +98,9 @@ def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.G
                 result.methods[name].errors.append(errors_of(board.K, T_flange_camera, world))
         progress()
     return result
+
+
+def _board_trial(task: tuple) -> BoardCalibration:
+    """OpenCV's board pipeline on one trial of :func:`run_vs_opencv_level` (a task for the trial pool)."""
+    points, object_points, poses, image_size = task
+    return calibrate_with_board(points, object_points, poses, image_size, flags=NO_DISTORTION, board_poses_by_pnp=True)

@@ -40,7 +40,7 @@ from selfcal.solvers.refined.crossval import cross_validate
 from selfcal.solvers.refined.fit import Solved, downweighted_of, find_start, fit, refit, summarise, suspects_of
 from selfcal.solvers.refined.lens import choose_lens
 from selfcal.solvers.refined.noise import START_ROBOT_NOISE, estimate_noise
-from selfcal.solvers.refined.screening import Screening, screen
+from selfcal.solvers.refined.screening import Screening, impossible_observations, screen, without
 
 
 def solve_refined(session: Session, plan: MotionPlan, options: Options = RefineOptions(), *,
@@ -56,10 +56,13 @@ def solve_refined(session: Session, plan: MotionPlan, options: Options = RefineO
         Skew, lens model, loss, noise and prior.
     """
     options = RefineOptions.of(options)
+    impossible, warnings = impossible_observations(session) if screened else ([], ())
+    session = without(session, impossible)
     solved = _solve(session, plan, options)
     screening = Screening()
     if screened and options.loss == Loss.LINEAR:
         solved, screening = screen(session, options, solved, lambda s, o: _solve(s, plan, o))
+    screening = Screening((*impossible, *screening.outliers), warnings + screening.warnings)
     return _calibration(plan, solved, screening)
 
 

@@ -10,6 +10,10 @@ residual is far beyond the bulk's noise, a Cauchy fit names the culprits instead
 A round whose fit comes out undetermined or with a larger bulk residual is undone (a false alarm whose loss
 leaves a station with too little). With a robust loss given, nothing is screened: the down-weighted observations
 are named instead.
+
+Before any of it, :func:`impossible_observations` leaves out, whatever the loss, the observations that lie farther
+outside the image than the image is wide or high: no camera of that size sees a point there, and such a number
+(a typing slip, a detector's sentinel value) can spoil the start before any test sees it.
 """
 
 from __future__ import annotations
@@ -57,6 +61,23 @@ class Screening:
 
     outliers: tuple[Outlier, ...] = ()
     warnings: tuple[CalibrationWarning, ...] = ()
+
+
+def impossible_observations(session: Session) -> tuple[list[Outlier], tuple[CalibrationWarning, ...]]:
+    """The observations of ``session`` farther outside its image than the image's width (or height), as outliers
+    (``error_px``: how far outside), and a warning naming each."""
+    width, height = session.image_size
+    u, v = session.points_px[..., 0], session.points_px[..., 1]
+    with np.errstate(invalid="ignore"):
+        beyond = np.maximum(np.maximum(-u, u - width) / width, np.maximum(-v, v - height) / height)
+    found, warnings = [], []
+    for s, k in zip(*np.nonzero(beyond > 1.0)):
+        station, point = session.stations[s].name, session.point_names[k]
+        found.append(Outlier(station, point, float(beyond[s, k] * max(width, height)), float("nan"), float("nan")))
+        warnings.append(CalibrationWarning(WarningKind.OUTLIER, (
+            f"station {station!r}, point {point!r} at ({u[s, k]:.4g}, {v[s, k]:.4g}) px lies far outside the {width} x "
+            f"{height} image, where no camera of that size sees a point: it is left out")))
+    return found, tuple(warnings)
 
 
 def without(session: Session, outliers: list[Outlier]) -> Session:
