@@ -86,6 +86,15 @@ def test_features_on_the_command_line_with_a_mask_overlays_and_solve(wall, tmp_p
     assert abs(result["intrinsics"]["fu"] / WORLD.K[0, 0] - 1) < 0.01
 
 
+def test_the_session_does_not_depend_on_the_threads(wall):
+    # keypoints, pair matching (FLANN's trees, MAGSAC's samples) and sub-pixel alignment run on --jobs threads
+    folder, paths, _ = wall
+    one, three = (extract(paths, WORLD.T_base_flange, length_unit="mm", detector="features", points="auto:40",
+                          session_dir=folder, jobs=jobs).session for jobs in (1, 3))
+    assert one.point_names == three.point_names
+    assert np.array_equal(one.points_px, three.points_px, equal_nan=True)
+
+
 def test_pixel_seeds_pick_the_nearest_tracks(wall):
     folder, paths, _ = wall
     auto = extract(paths, WORLD.T_base_flange, length_unit="mm", detector="features", points="auto:10",

@@ -15,6 +15,7 @@ from selfcal.errors import InputError
 from selfcal.io.output import swap_in
 from selfcal.io.pose_files import pair_images_with_poses, pair_list_with_poses
 from selfcal.io.session_file import write_session
+from selfcal.parallel import available_cores
 
 #: Notes printed in full before the rest is counted.
 NOTES_SHOWN = 20
@@ -58,6 +59,9 @@ NOTES_SHOWN = 20
 @click.option("--mask", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
               help="features: regions to leave out, an image (black = excluded) or a .json/.yaml file "
                    "{exclude_px: [[[u, v], ...], ...]}.")
+@click.option("--jobs", type=click.IntRange(min=1), default=None,
+              help="features: threads that find, match and align the keypoints (the session is the same for any "
+                   "number). [default: the cores available]")
 @click.option("--setup", type=click.Choice(["eye-in-hand", "eye-to-hand"]), default="eye-in-hand", show_default=True,
               help="eye-to-hand: the camera is fixed and the points are on the gripper (the session says so; the "
                    "static background is left out of circles and crosses; --prior-mount is T_base_camera).")
@@ -70,7 +74,7 @@ NOTES_SHOWN = 20
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Session file to write (.json for JSON, else YAML).")
 def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, base_frame, flange_frame, every, stationary,
-            max_speed, tf_tolerance, units, angle_unit, detector, points, mask, setup, reference, overlays, pixel_noise,
+            max_speed, tf_tolerance, units, angle_unit, detector, points, mask, jobs, setup, reference, overlays, pixel_noise,
             prior_intrinsics, prior_mount, out):
     """Detect and track feature points in images and write a session with the robot poses.
 
@@ -120,7 +124,7 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
         prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
         extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
                                  reference=reference, session_dir=out.parent, pixel_noise_px=pixel_noise, prior=prior,
-                                 mask=mask, setup=setup)
+                                 mask=mask, setup=setup, jobs=jobs or available_cores())
         if staging is not None:  # the bag's images replace the previous ones only now that the session is made
             extraction, images = _images_in_place(extraction, images, staging, _bag_images(out))
     finally:

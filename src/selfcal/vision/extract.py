@@ -91,7 +91,7 @@ def load_gray(path: Path) -> np.ndarray:
 def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector: str,
             points: str | None = None, reference: str | None = None, session_dir: Path = Path("."),
             pixel_noise_px: float = PIXEL_NOISE_PX, prior: Prior | None = None,
-            mask: Path | None = None, setup: Setup | str = Setup.EYE_IN_HAND) -> Extraction:
+            mask: Path | None = None, setup: Setup | str = Setup.EYE_IN_HAND, jobs: int = 1) -> Extraction:
     """Detect and track points in ``images`` taken at flange poses ``poses (S, 4, 4)``.
 
     Parameters
@@ -121,6 +121,9 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
         (:func:`selfcal.session.scene_mount_poses`), where they hold as they do for eye-in-hand, and a point
         detector's candidates that stay at one pixel in most images (the static background) are left out.
         ``prior`` then holds ``T_base_camera``.
+    jobs : int
+        Threads that find, match and align natural features (``features``); the session is the same for any
+        number.
 
     Raises
     ------
@@ -147,7 +150,7 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
     setup = Setup.parse(setup, "--setup")
     inputs = TrackingInput(tuple(gray), np.asarray(poses, float), ref, tuple(names), tuple(images), length_unit,
                            pixel_noise_px, setup, prior)
-    tracks = _track(detector, inputs, points, mask_image)
+    tracks = _track(detector, inputs, points, mask_image, jobs)
     if tracks.observed.shape[1] < 2:
         found = "no point" if tracks.observed.shape[1] == 0 else "one point"
         raise InputError(f"--detector {detector} found {found} in the {len(images)} images; a calibration needs two "
@@ -166,7 +169,7 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
                       tuple(names), tracks.dropped)
 
 
-def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.ndarray | None) -> Tracks:
+def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.ndarray | None, jobs: int) -> Tracks:
     """The tracker of ``detector`` over ``inputs``, run."""
     tracker: PointTracker
     if detector.startswith(("chessboard:", "charuco:")):
@@ -174,7 +177,7 @@ def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.nd
     elif detector.startswith(("aruco:", "apriltag:")):
         tracker = BoardTracker(inputs, MarkerDetector(parse_markers(detector)), parse_points_spec(points, board=True))
     elif detector == "features":
-        tracker = FeatureTracker(inputs, parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False), mask)
+        tracker = FeatureTracker(inputs, parse_points_spec(points or f"auto:{DEFAULT_COUNT}", board=False), mask, jobs)
     else:
         # with a fixed camera, the candidates that stay put are the background
         drop_static = inputs.setup == Setup.EYE_TO_HAND

@@ -26,7 +26,8 @@ through the robot's recorded motion:
 
 from __future__ import annotations
 
-import cv2
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -40,10 +41,10 @@ from selfcal.solvers.linear.general import solve_linear
 from selfcal.solvers.options import Method, Options, Prior
 from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.progress import progress
-from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_keypoints, station_pairs
+from selfcal.vision.keypoints import Keypoints, assemble_tracks, detect_keypoints, match_pairs, station_pairs
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.template import align_patch, extract_patch
-from selfcal.vision.tracking import (PointsSpec, Tracks, TrackingInput, calibration_affine, farthest_point_sampling,
+from selfcal.vision.tracking import (PointsSpec, Tracks, TrackingInput, calibration_affines, farthest_point_sampling,
                                      predict_pixels, rough_options)
 
 #: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
@@ -93,16 +94,17 @@ class FeatureTracker:
         0 where no keypoint may be (the robot, moving parts).
     """
 
-    def __init__(self, inputs: TrackingInput, spec: PointsSpec, mask: np.ndarray | None = None):
+    def __init__(self, inputs: TrackingInput, spec: PointsSpec, mask: np.ndarray | None = None, jobs: int = 1):
         self.inputs, self.spec = inputs, spec
         self.gray, self.ref, self.size = inputs.gray, inputs.ref, inputs.size
         self.T_scene_mount = inputs.T_scene_mount  # (S, 4, 4), the camera's mount in the points' frame
         self.notes: list[str] = []
-        cv2.setRNGSeed(0)  # MAGSAC's and FLANN's sampling: the same images give the same tracks
-        self.keypoints: list[Keypoints] = [detect_keypoints(image, mask)
-                                           for image in progress(self.gray, "finding features")]
-        matches = {pair: match_keypoints(self.keypoints[pair[0]], self.keypoints[pair[1]])
-                   for pair in station_pairs(self.T_scene_mount, self.ref)}
+        self.jobs = jobs
+        pairs = station_pairs(self.T_scene_mount, self.ref)
+        with ThreadPoolExecutor(jobs) as threads:  # OpenCV's SIFT releases the GIL: threads share the images
+            found = threads.map(lambda image: detect_keypoints(image, mask), self.gray)
+            self.keypoints: list[Keypoints] = list(progress(found, "finding features", len(self.gray)))
+        matches = match_pairs(self.keypoints, pairs, jobs)
         tracks = assemble_tracks(self.keypoints, matches)
         if tracks.conflicting:
             self.notes.append(f"{tracks.conflicting} match chains joined two keypoints of one image and were dropped")
@@ -207,15 +209,16 @@ class FeatureTracker:
     def clean(self, calibration: Calibration, gate: float) -> np.ndarray:
         """Drop, track by track, the worst observation while it is beyond ``gate``; the points ``(T, 3)``."""
         columns = np.arange(self.observed.shape[1])
-        for _ in range(len(self.gray)):
-            error, _ = self._errors(calibration, columns)
+        points = np.full((len(columns), 3), np.nan)
+        for _ in range(len(self.gray)):  # only the tracks just changed are triangulated again
+            error, points[columns] = self._errors(calibration, columns)
             worst = np.argmax(np.where(np.isfinite(error), error, -1.0), axis=0)
             bad = np.flatnonzero(error[worst, np.arange(len(columns))] > gate)
             if bad.size == 0:
-                break
+                return points
             self._forget_pairs(worst[bad], columns[bad])
             columns = columns[bad]
-        _, points = self._errors(calibration, np.arange(self.observed.shape[1]))
+        _, points[columns] = self._errors(calibration, columns)
         return points
 
     def _forget_pairs(self, stations: np.ndarray, columns: np.ndarray) -> None:
@@ -274,20 +277,24 @@ class FeatureTracker:
         the calibration."""
         anchor, seen = self._anchors(), self.seen
         images = [np.asarray(image, np.float32) for image in self.gray]
-        for t in columns[np.all(np.isfinite(points[columns]), axis=1)]:
+
+        def align(t: int) -> None:  # one track's observations: no other thread writes them
             a = anchor[t]
             patch = extract_patch(images[a], self.observed[a, t], PATCH_HALF)
-            for s in np.flatnonzero(seen[:, t]):
-                if s == a:
-                    continue
-                affine = calibration_affine(calibration, points[t], self.T_scene_mount[a], self.T_scene_mount[s])
-                position, correlation = (None, 0.0) if affine is None else align_patch(
+            stations = np.flatnonzero(seen[:, t])
+            stations = stations[stations != a]
+            affines = calibration_affines(calibration, points[t], self.T_scene_mount[a], self.T_scene_mount[stations])
+            for s, affine in zip(stations, affines):
+                position, correlation = (None, 0.0) if not np.all(np.isfinite(affine)) else align_patch(
                     images[s], patch, self.observed[s, t], affine, SUBPIXEL_SEARCH)
                 if position is not None and correlation >= MIN_ALIGNMENT:
                     self.observed[s, t] = position
                 else:
                     self.observed[s, t] = np.nan
                     self.keypoint[s, t] = -1
+
+        with ThreadPoolExecutor(self.jobs) as threads:  # OpenCV's ECC releases the GIL
+            list(threads.map(align, columns[np.all(np.isfinite(points[columns]), axis=1)]))
 
     def choose(self, calibration: Calibration, points: np.ndarray, count: int,
                among: np.ndarray | None = None) -> np.ndarray:

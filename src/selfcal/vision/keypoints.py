@@ -15,6 +15,7 @@ verified by two-view geometry and assembled into multi-view tracks.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -91,11 +92,42 @@ def station_pairs(T_scene_mount: np.ndarray, ref: int, per_image: int = PAIRS_PE
 def match_keypoints(a: Keypoints, b: Keypoints) -> tuple[np.ndarray, np.ndarray]:
     """Indices ``(ia, ib)`` of the matches between two images that pass the ratio test and fit one
     fundamental matrix; empty when fewer than :data:`MIN_PAIR_MATCHES` do."""
+    return match_pairs([a, b], [(0, 1)])[(0, 1)]
+
+
+def match_pairs(keypoints: list[Keypoints], pairs: list[tuple[int, int]],
+                jobs: int = 1) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
+    """:func:`match_keypoints` of every pair ``(i, j)`` of ``keypoints``, on ``jobs`` threads.
+
+    The pairs are grouped by their second image, whose FLANN index is built once for its group (building
+    one costs 40 % of matching a pair); a group runs on one thread from one random seed (FLANN's trees,
+    MAGSAC's samples), so the matches do not depend on ``jobs``.
+    """
+    groups: dict[int, list[int]] = {}
+    for i, j in pairs:
+        groups.setdefault(j, []).append(i)
+
+    def match_group(j: int) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
+        cv2.setRNGSeed(0)  # OpenCV's generator is the thread's own
+        matcher = None
+        if len(keypoints[j].xy) >= MIN_PAIR_MATCHES:
+            matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 16})
+            matcher.add([keypoints[j].descriptors])
+            matcher.train()
+        return {(i, j): _verified(keypoints[i], keypoints[j], matcher) for i in groups[j]}
+
+    with ThreadPoolExecutor(jobs) as threads:  # OpenCV's matching releases the GIL
+        found = [match for group in threads.map(match_group, sorted(groups)) for match in group.items()]
+    return dict(sorted(found))
+
+
+def _verified(a: Keypoints, b: Keypoints, matcher) -> tuple[np.ndarray, np.ndarray]:
+    """The matches of ``a`` in ``b`` (``matcher`` holds ``b``'s index, None when ``b`` has too few
+    keypoints) that pass the ratio test and fit one fundamental matrix."""
     none = (np.zeros(0, int), np.zeros(0, int))
-    if len(a.xy) < MIN_PAIR_MATCHES or len(b.xy) < MIN_PAIR_MATCHES:
+    if matcher is None or len(a.xy) < MIN_PAIR_MATCHES:
         return none
-    matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 16})
-    pairs = matcher.knnMatch(a.descriptors, b.descriptors, k=2)
+    pairs = matcher.knnMatch(a.descriptors, k=2)
     good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
     if len(good) < MIN_PAIR_MATCHES:
         return none

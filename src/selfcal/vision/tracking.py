@@ -226,7 +226,7 @@ def rough_options(pixel_noise_px: float, prior: Prior | None, distortion: Distor
     """The settings of the trackers' rough calibrations: ``refined`` with a Huber loss at three times the
     expected noise (at least 1 px), a fixed lens model, the poses taken as exact, from ``prior`` if given."""
     return RefineOptions(loss=Loss.HUBER, loss_scale_px=max(1.0, 3 * pixel_noise_px), pixel_noise_px=pixel_noise_px,
-                         distortion=distortion, robot_noise=None, prior=prior)
+                         distortion=distortion, robot_noise=None, prior=prior, folds=None)
 
 
 @dataclass(frozen=True)
@@ -259,19 +259,27 @@ def rough_prediction(session: Session, T_scene_mount: np.ndarray, pixel_noise_px
 
 def calibration_affine(calibration: Calibration, point: np.ndarray, T_scene_mount_ref: np.ndarray,
                        T_scene_mount_station: np.ndarray) -> np.ndarray | None:
-    """Local affine map ``(2, 2)`` of a patch around ``point`` (scene frame) from the reference image to a
-    station's, treating the patch as facing the reference camera at the point's depth; None where the
-    calibration cannot place it."""
+    """:func:`calibration_affines` at one station ``(4, 4)``: ``(2, 2)``, or None where the calibration cannot
+    place the patch."""
+    affine = calibration_affines(calibration, point, T_scene_mount_ref, T_scene_mount_station[None])[0]
+    return affine if np.all(np.isfinite(affine)) else None
+
+
+def calibration_affines(calibration: Calibration, point: np.ndarray, T_scene_mount_ref: np.ndarray,
+                        T_scene_mount_stations: np.ndarray) -> np.ndarray:
+    """Local affine maps ``(M, 2, 2)`` of a patch around ``point`` (scene frame) from the reference image to
+    the images of ``M`` stations, the camera's mount at ``T_scene_mount_stations (M, 4, 4)``, treating the patch
+    as facing the reference camera at the point's depth; NaN where the calibration cannot place it."""
     T_scene_camera = T_scene_mount_ref @ calibration.T_mount_camera
     depth = (invert_transform(T_scene_camera) @ np.append(point, 1.0))[2]
     step = depth / calibration.intrinsics.fu
     offsets = np.array([point, point + step * T_scene_camera[:3, 0], point + step * T_scene_camera[:3, 1]])
     ref = predict_pixels(calibration, offsets, T_scene_mount_ref[None])[0]
-    there = predict_pixels(calibration, offsets, T_scene_mount_station[None])[0]
+    there = predict_pixels(calibration, offsets, T_scene_mount_stations)  # (M, 3, 2)
     A_ref = np.column_stack([ref[1] - ref[0], ref[2] - ref[0]])
-    A_there = np.column_stack([there[1] - there[0], there[2] - there[0]])
-    if not (np.all(np.isfinite(A_ref)) and np.all(np.isfinite(A_there))):
-        return None
+    A_there = np.stack([there[:, 1] - there[:, 0], there[:, 2] - there[:, 0]], axis=2)
+    if not np.all(np.isfinite(A_ref)) or abs(np.linalg.det(A_ref)) < 1e-12:
+        return np.full((len(T_scene_mount_stations), 2, 2), np.nan)
     return A_there @ np.linalg.inv(A_ref)
 
 
