@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from helpers import run_cli
 from selfcal.camera import Intrinsics
+from selfcal.errors import InputError
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.io.session_file import load_session
 from selfcal.io.tf_buffer import TfBuffer
@@ -53,8 +54,9 @@ def station_at(seconds: float, count: int) -> int:
     return min(int(seconds // (HOLD_S + MOVE_S)), count - 1)
 
 
-def write_bag(path, kind: str, world, images: list[np.ndarray]):
-    """A bag with /tf (base_link -> mount static, mount -> tool0 moving), /tf_static and /camera/image."""
+def write_bag(path, kind: str, world, images: list[np.ndarray], empty: tuple[int, ...] = ()):
+    """A bag with /tf (base_link -> mount static, mount -> tool0 moving), /tf_static and /camera/image; the
+    image messages numbered in ``empty`` hold no pixels."""
     store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
     if "tf2_msgs/msg/TFMessage" not in store.types:  # ROS 1's store lacks it: its definition, as tf2_msgs has it
         store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
@@ -100,6 +102,8 @@ def write_bag(path, kind: str, world, images: list[np.ndarray]):
         for k in range(int(duration * IMAGE_HZ)):
             stamp = START_NS + int(round((k + 0.25) / IMAGE_HZ * 1e9))
             image = images[station_at((stamp - START_NS) / 1e9, len(images))]
+            if k in empty:
+                image = image[:0, :0]
             if compressed:
                 data = np.frombuffer(cv2.imencode(".jpg" if kind == "mcap" else ".png", image)[1], np.uint8)
                 message = types[image_type](header=header(stamp, "camera"), format="jpeg" if kind == "mcap" else "png",
@@ -167,6 +171,29 @@ def test_a_failed_bag_extraction_leaves_the_previous_images_and_session_whole(wo
     session = load_session(out)
     assert all((out.parent / station.image).is_file() and station.image.startswith("cell-images/")
                for station in session.stations)
+
+
+def test_an_empty_image_message_is_left_out_and_named(world_and_images, tmp_path):
+    world, images = world_and_images
+    bag = write_bag(tmp_path / "cell", "sqlite3", world, images, empty=(2, 21))  # a move, a hold
+    code, stdout, err = run_cli("extract", "--bag", bag, "--image-topic", "/camera/image", "--base-frame", "base_link",
+                                "--flange-frame", "tool0", "--stationary", "--detector", "circles",
+                                "--out", tmp_path / "cell.yaml")
+    assert code == 0, err
+    assert "2 image(s) on /camera/image left out, unreadable" in stdout and "0 x 0 mono8 pixels" in stdout
+    assert len(load_session(tmp_path / "cell.yaml").stations) == 11
+
+
+@pytest.mark.parametrize("message, msgtype", [
+    ({"format": "jpeg", "data": np.zeros(0, np.uint8)}, "sensor_msgs/msg/CompressedImage"),
+    ({"format": "png", "data": np.zeros(9, np.uint8)}, "sensor_msgs/msg/CompressedImage"),
+    ({"height": 4, "width": 5, "encoding": "mono8", "is_bigendian": 0, "step": 5, "data": np.zeros(19, np.uint8)},
+     "sensor_msgs/msg/Image"),
+    ({"height": 4, "width": 5, "encoding": "rgb8", "is_bigendian": 0, "step": 5, "data": np.zeros(20, np.uint8)},
+     "sensor_msgs/msg/Image")])
+def test_a_damaged_image_message_is_an_input_error(message, msgtype):
+    with pytest.raises(InputError, match="could not be decoded|empty or cut short"):
+        decode_image(type("Message", (), message)(), msgtype)
 
 
 def test_bag_errors_name_the_topic_and_the_frames(world_and_images, tmp_path):

@@ -64,16 +64,22 @@ def decode_image(message, msgtype: str) -> np.ndarray:
     """An 8-bit grayscale image from a ``sensor_msgs`` Image (mono8/16, rgb8, bgr8, rgba8, bgra8) or
     CompressedImage (JPEG, PNG)."""
     if msgtype.endswith("CompressedImage"):
-        image = cv2.imdecode(np.asarray(message.data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
+        data = np.asarray(message.data, dtype=np.uint8)
+        image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
         if image is None:
-            raise InputError(f"a CompressedImage in format {message.format!r} could not be decoded")
+            raise InputError(f"a CompressedImage in format {message.format!r} of {data.size} bytes could not be decoded")
         return image
     channels = {"mono8": 1, "8UC1": 1, "mono16": 1, "16UC1": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}
     if message.encoding not in channels:
         raise InputError(f"image encoding {message.encoding!r} is not read; use mono8, mono16, rgb8, bgr8, rgba8 or "
                          "bgra8, or a CompressedImage")
     depth = 2 if message.encoding in ("mono16", "16UC1") else 1
-    rows = np.asarray(message.data, dtype=np.uint8).reshape(message.height, message.step)
+    data = np.asarray(message.data, dtype=np.uint8)
+    if message.height < 1 or message.width < 1 or message.step < message.width * channels[message.encoding] * depth \
+            or data.size < message.height * message.step:
+        raise InputError(f"an Image of {message.width} x {message.height} {message.encoding} pixels, step "
+                         f"{message.step}, holds {data.size} bytes: it is empty or cut short")
+    rows = data[:message.height * message.step].reshape(message.height, message.step)
     pixels = rows[:, :message.width * channels[message.encoding] * depth]
     if depth == 2:
         pixels = pixels.view(">u2" if message.is_bigendian else "<u2")
@@ -111,6 +117,7 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
         raise InputError(f"--bag {path}: no such file or folder")
     buffer = TfBuffer(tf_tolerance_s)
     images: list[tuple[int, np.ndarray]] = []
+    unreadable: list[str] = []
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             topics = {c.topic: c.msgtype for c in reader.connections}
@@ -123,7 +130,10 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
             for connection, _, raw in reader.messages(connections=wanted):
                 message = reader.deserialize(raw, connection.msgtype)
                 if connection.topic == image_topic:
-                    images.append((_stamp_ns(message.header), decode_image(message, connection.msgtype)))
+                    try:
+                        images.append((_stamp_ns(message.header), decode_image(message, connection.msgtype)))
+                    except InputError as error:  # one damaged message does not spoil the bag
+                        unreadable.append(f"{_stamp_ns(message.header) / 1e9:.3f} s: {error}")
                     continue
                 for transform in message.transforms:
                     buffer.add(transform.header.frame_id, transform.child_frame_id, _stamp_ns(transform.header),
@@ -133,12 +143,14 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
     except Exception as error:  # noqa: BLE001 - rosbags raises its own error types for damaged bags
         raise InputError(f"--bag {path}: cannot read the bag ({type(error).__name__}: {error})") from None
     buffer.chain(base_frame, flange_frame)  # a missing frame is an error before anything else
-    return _select(images, buffer, base_frame, flange_frame, every, stationary, max_speed)
+    notes = [f"{len(unreadable)} image(s) on {image_topic} left out, unreadable (the first at {unreadable[0]})"] \
+        if unreadable else []
+    return _select(images, buffer, base_frame, flange_frame, every, stationary, max_speed, notes)
 
 
 def _select(images, buffer: TfBuffer, base_frame: str, flange_frame: str, every: int, stationary: bool,
-            max_speed: tuple[float, float]) -> BagFrames:
-    usable, notes, no_tf, moving = [], [], 0, 0
+            max_speed: tuple[float, float], notes: list[str]) -> BagFrames:
+    usable, no_tf, moving = [], 0, 0
     for index, (stamp, image) in enumerate(images):
         T = buffer.lookup(base_frame, flange_frame, stamp)
         speed = buffer.speed(base_frame, flange_frame, stamp)
