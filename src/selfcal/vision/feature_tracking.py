@@ -6,7 +6,7 @@ through the robot's recorded motion:
 1. **Start.** With pure translations and rotations, RANSAC over the tracks: the linear method on
    :data:`START_SAMPLE` random tracks seen at the reference, the translations and the rotations; the sample
    whose calibration places the most tracks within :data:`START_GATE_PX` (wide: the lens is not modelled
-   yet) wins. Without them, the prior (``--prior-intrinsics``, ``--prior-mount``), or without one the global
+   yet) wins, after as many samples as a clean one needs at the best inlier share (:data:`START_CONFIDENCE`). Without them, the prior (``--prior-intrinsics``, ``--prior-mount``), or without one the global
    search of :mod:`selfcal.solvers.refined.global_start` on the best-seen tracks. Then ``refined`` with a
    Huber loss and ``k1k2`` distortion on the winning tracks.
 2. **Growth.** Every track is triangulated through the current calibration; an observation farther than
@@ -47,8 +47,11 @@ from selfcal.vision.template import align_patch, extract_patch
 from selfcal.vision.tracking import (PointsSpec, Tracks, TrackingInput, calibration_affines, farthest_point_sampling,
                                      predict_pixels, rough_options)
 
-#: Tracks per RANSAC sample of the start, RANSAC iterations, and the start's inlier distance in pixels.
+#: Tracks per RANSAC sample of the start, RANSAC iterations at most, and the start's inlier distance in pixels.
 START_SAMPLE, START_ITERATIONS, START_GATE_PX = 5, 150, 15.0
+#: The start's RANSAC stops after at least this many iterations once it has drawn, with this confidence, a sample
+#: of inliers only (at the best inlier share so far).
+START_MIN_ITERATIONS, START_CONFIDENCE = 30, 0.9999
 #: Tracks the start's RANSAC scores on at most (well-spread; more add nothing to it).
 START_CANDIDATES = 400
 #: Growth rounds at most; growth stops when fewer observations than this share are added.
@@ -171,8 +174,10 @@ class FeatureTracker:
                              "translations and two rotations; more texture or overlap between the images is needed")
         candidates = self._well_seen(START_CANDIDATES, candidates)
         rng = np.random.default_rng(0)
-        best, best_count = None, 0
-        for _ in range(START_ITERATIONS):
+        best, best_count, needed = None, 0, START_ITERATIONS
+        for iteration in range(START_ITERATIONS):
+            if iteration >= max(START_MIN_ITERATIONS, needed):
+                break
             sample = rng.choice(candidates, START_SAMPLE, replace=False)
             try:
                 linear = solve_linear(self._session(sample), plan, Options(pixel_noise_px=self.inputs.pixel_noise_px))
@@ -181,6 +186,8 @@ class FeatureTracker:
             inliers = candidates[self._agrees(linear, candidates, START_GATE_PX)]
             if len(inliers) > best_count:
                 best, best_count = (inliers, linear), len(inliers)
+                clean_sample = (best_count / len(candidates)) ** START_SAMPLE  # the chance that a draw is all inliers
+                needed = np.log(1 - START_CONFIDENCE) / np.log1p(-clean_sample) if clean_sample < 1 else 0
         if best is None or best_count < 2 * START_SAMPLE:
             raise InputError("no consistent set of natural feature tracks fits the robot's motions (RANSAC over the "
                              "linear method); check the poses, their unit and the images' order")

@@ -36,11 +36,9 @@ def triangulate_points(K: np.ndarray, distortion: np.ndarray, T_base_camera: np.
     rows = np.stack([x[..., None] * R[:, None, 2] - R[:, None, 0], y[..., None] * R[:, None, 2] - R[:, None, 1]],
                     axis=2) * seen[..., None, None]  # (S, N, 2, 3)
     rhs = np.stack([t[:, None, 0] - x * t[:, None, 2], t[:, None, 1] - y * t[:, None, 2]], axis=2) * seen[..., None]
-    n = points_px.shape[1]
-    A = rows.transpose(1, 0, 2, 3).reshape(n, -1, 3)  # (N, 2S, 3): batched matmul is twice einsum's speed here
-    normal = A.transpose(0, 2, 1) @ A
-    moment = (A.transpose(0, 2, 1) @ rhs.transpose(1, 0, 2).reshape(n, -1, 1))[..., 0]
-    out = np.full((n, 3), np.nan)
+    normal = np.einsum("snri,snrj->nij", rows, rows)
+    moment = np.einsum("snri,snr->ni", rows, rhs)
+    out = np.full((points_px.shape[1], 3), np.nan)
     eigen = np.linalg.eigvalsh(normal)  # ascending: the squares of the singular values of the rows
     ok = (seen.sum(axis=0) >= 2) & (eigen[:, 0] > 1e-14 * np.maximum(eigen[:, -1], 1e-300))
     if ok.any():
