@@ -10,7 +10,7 @@ SOURCE = Path(__file__).resolve().parents[1] / "src"
 
 #: The floors, ground first; each holds rooms (a module, or a package with everything under it).
 FLOORS = [
-    ["selfcal._compat", "selfcal._version", "selfcal.units", "selfcal.plain", "selfcal.records"],
+    ["selfcal._compat", "selfcal._version", "selfcal.units", "selfcal.plain", "selfcal.records", "selfcal.parallel"],
     ["selfcal.errors"],
     ["selfcal.geometry", "selfcal.camera", "selfcal.noise"],
     ["selfcal.session", "selfcal.fit_report"],
