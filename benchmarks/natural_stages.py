@@ -25,7 +25,6 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 RUN = r"""
 import json, sys, threading, time
 from pathlib import Path
-import cv2
 jobs = int(sys.argv[2])
 import selfcal.vision.extract as extract_module
 import selfcal.vision.feature_tracking as tracking

@@ -33,14 +33,13 @@ from selfcal.errors import SelfcalError
 from scipy.spatial.transform import Rotation
 
 from selfcal.geometry import invert_transform, make_transform
-from selfcal.io.pose_files import read_rowmajor4x4, read_visp_pose
+from selfcal.io.pose_files import pair_images_with_poses, read_rowmajor4x4, read_visp_pose
 from selfcal.lab.opencv_board import calibrate_with_board
-from selfcal.io.pose_files import pair_images_with_poses
 from selfcal.session import Session, Setup
 from selfcal.solvers import calibrate
 from selfcal.solvers.options import Prior
 from selfcal.solvers.engine.triangulation import triangulate_points
-from selfcal.vision.boards import BoardSpec, detect_in_files
+from selfcal.vision.boards import BoardSpec, detect_in_files, parse_board
 from selfcal.vision.extract import extract
 
 #: The settings compared: the defaults and every fixed lens model with exact poses and a stated robot noise.
@@ -154,9 +153,10 @@ def rosi(data: Path, splits: int) -> None:
     images, poses, _, _ = pair_images_with_poses(str(folder / "images"), str(folder / "poses" / "*.yaml"),
                                                  "yaml:xyz_quat_xyzw")
     poses[:, :3, 3] *= 1000.0
-    board = BoardSpec("charuco", 5, 7, 36.195, "DICT_6X6_250", 18.256)
+    detector = "charuco:5x7:36.195:DICT_6X6_250:18.256"
+    board = parse_board(detector)
     with tempfile.TemporaryDirectory() as scratch:
-        session = extract(images, poses, length_unit="mm", detector="charuco:5x7:36.195:DICT_6X6_250:18.256",
+        session = extract(images, poses, length_unit="mm", detector=detector,
                           setup="eye-to-hand", session_dir=Path(scratch)).session
     ids = [int(p) for p in session.point_names]
     corners = np.full((len(session.stations), board.n_corners, 2), np.nan)

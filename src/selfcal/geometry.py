@@ -213,6 +213,16 @@ def repaired_rotations_message(count: int, largest_change: float) -> str:
             f"digits?) replaced by the nearest rotation; entries changed by up to {largest_change:.2g}")
 
 
+class RotationRepairs(list):
+    """The largest entry changes of the rotation matrices of one file re-orthonormalised (``repairs`` of
+    :func:`pose_to_transform`), warned of once."""
+
+    def warn(self, path) -> None:
+        """One warning naming ``path``, pointing at the caller of the function that calls this."""
+        if self:
+            warnings.warn(f"{path}: {repaired_rotations_message(len(self), max(self))}", InputWarning, stacklevel=3)
+
+
 def _checked_quaternion(q: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(q)
     if norm == 0.0:

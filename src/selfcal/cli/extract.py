@@ -93,20 +93,17 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     from selfcal.vision.extract import load_gray
     from selfcal.vision.overlays import write_overlays
 
-    staging = None
+    staging, pairing = None, None
     if bag is not None:
-        if pair_list is not None:
-            raise InputError("--pairs: a bag brings its own images and poses; drop --pairs or --bag")
         images, poses, format_unit, staging = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary,
-                                                        max_speed, tf_tolerance, image_glob, poses_source, pose_format,
-                                                        out)
+                                                        max_speed, tf_tolerance, pair_list, image_glob, poses_source,
+                                                        pose_format, out)
     elif pair_list is not None:
         mixed = [name for name, value in (("--images", image_glob), ("--poses", poses_source)) if value is not None]
         if mixed or pose_format is None:
             raise InputError(f"--pairs lists the images and their pose files: "
                              f"{'drop ' + ' and '.join(mixed) if mixed else 'give --pose-format'}")
         images, poses, format_unit, pairing = pair_list_with_poses(pair_list, pose_format, angle_unit=angle_unit)
-        click.echo(f"{len(images)} images paired with their poses {pairing}")
     else:
         given = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
                                           ("--pose-format", pose_format)) if value is None]
@@ -114,6 +111,7 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
             raise InputError(f"give {', '.join(given)} (images and a pose file), or --pairs, or --bag")
         images, poses, format_unit, pairing = pair_images_with_poses(image_glob, poses_source, pose_format,
                                                                      angle_unit=angle_unit)
+    if pairing is not None:
         click.echo(f"{len(images)} images paired with their poses {pairing}")
     if format_unit is not None and units not in (None, format_unit):
         raise InputError(f"--units {units}: {pose_format or 'tf'} poses are in {format_unit}")
@@ -147,12 +145,12 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
         click.echo(f"overlays: {len(written)} images in {overlays}")
 
 
-def _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed, tf_tolerance, image_glob,
-              poses_source, pose_format, out):
+def _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed, tf_tolerance, pair_list,
+              image_glob, poses_source, pose_format, out):
     """Images (written beside the session) and poses (metres) from a ROS bag."""
     from selfcal.vision.rosbag import read_bag, write_frames
 
-    mixed = [name for name, value in (("--images", image_glob), ("--poses", poses_source),
+    mixed = [name for name, value in (("--pairs", pair_list), ("--images", image_glob), ("--poses", poses_source),
                                       ("--pose-format", pose_format)) if value is not None]
     if mixed:
         raise InputError(f"{', '.join(mixed)}: a bag brings its own images and poses; drop {' and '.join(mixed)} or --bag")

@@ -15,7 +15,7 @@ from selfcal.errors import InputError
 from selfcal.session import Setup
 from selfcal.geometry import invert_transform, transform_to_pose
 from selfcal.noise import AUTO, NoiseModel, RobotNoise
-from selfcal.planning.plan_file import PlanFile, guesses_to_dict, load_plan, write_plan
+from selfcal.planning.plan_file import PlanFile, guesses_in_mm, guesses_to_dict, load_plan, write_plan
 from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.candidates import Bounds
 from selfcal.planning.check import check_poses
@@ -23,6 +23,7 @@ from selfcal.planning.design import PROTOCOLS
 from selfcal.planning.guesses import DEPTH_ERROR, FOCAL_ERROR, MOUNT_ERROR_DEG, Guesses
 from selfcal.planning.information import DEFAULT_TARGET, Target
 from selfcal.planning.planned import Plan, make_plan
+from selfcal.solvers import calibrate
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.options import PIXEL_NOISE_PX
 from selfcal.units import length_to_mm, mm_to_length
@@ -30,7 +31,7 @@ from selfcal.io.output import write_text
 
 #: Parameters printed, with their unit.
 #: The flange's largest displacement from the reference pose when --max-translation is not given.
-MAX_TRANSLATION_MM = 50.0
+MAX_TRANSLATION_MM = Bounds.max_translation_mm
 SHOWN = (("fu", "px"), ("fv", "px"), ("skew", "px"), ("u0", "px"), ("v0", "px"), ("rotation_deg", "deg"),
          ("translation", None), ("k1", ""), ("k2", ""), ("p1", ""), ("p2", ""))
 
@@ -286,16 +287,8 @@ def _check(path: str, spec: ModelSpec, bounds: Bounds, target_std: str | None, s
 def _guesses_of_calibration(session) -> Guesses:
     """The planner's guesses, in millimetres, from a calibration of a session with observations: its camera, lens
     and mount, and its scene points seen from the reference station."""
-    from selfcal.solvers import calibrate
-
     calibration = calibrate(session, folds=None)
-    scale = length_to_mm(1.0, session.length_unit)
-    T_mount_camera = calibration.T_mount_camera.copy()
-    T_mount_camera[:3, 3] *= scale
-    reference = session.stations[session.reference_index].T_base_flange.copy()
-    reference[:3, 3] *= scale
     T_scene_camera = session.T_scene_mount[session.reference_index] @ calibration.T_mount_camera
     points = invert_transform(T_scene_camera) @ np.column_stack([calibration.points_scene,
                                                                  np.ones(len(calibration.points_scene))]).T
-    return Guesses(calibration.K, session.image_size, T_mount_camera, points[:3].T * scale, reference,
-                   calibration.distortion, session.setup)
+    return guesses_in_mm(session, calibration.K, calibration.T_mount_camera, points[:3].T, calibration.distortion)

@@ -39,6 +39,7 @@ def solve(sessions, as_json, report_dir, settings):
       selfcal solve cell.yaml --report cell-report
     """
     input_failed = verdict_failed = internal_failed = False
+    report_names = _report_names(sessions) if report_dir is not None and len(sessions) > 1 else None
     for index, path in enumerate(sessions):
         try:
             session = load_session(path)
@@ -62,7 +63,7 @@ def solve(sessions, as_json, report_dir, settings):
             from selfcal.cli.report import write_session_report
             from selfcal.planning.plan_file import load_plan
 
-            folder = report_dir if len(sessions) == 1 else report_dir / _report_names(sessions)[index]
+            folder = report_dir if report_names is None else report_dir / report_names[index]
             page = write_session_report(Path(path), session, calibration, folder, load_plan(path).plan)
             click.echo(f"wrote {page}", err=True)
         if as_json:

@@ -16,7 +16,7 @@ import numpy as np
 
 from selfcal._version import __version__
 from selfcal.errors import InputError
-from selfcal.geometry import transform_to_pose
+from selfcal.geometry import quaternion_xyzw as geometry_quaternion
 from selfcal.result import Calibration, Verdict
 from selfcal.session import Setup
 from selfcal.units import LENGTH_UNITS_IN_MM
@@ -117,7 +117,7 @@ def hand_eye(calibration: Calibration, options: ExportOptions, length_unit: str 
 
 def quaternion_xyzw(T: np.ndarray) -> list[float]:
     """The rotation of ``T`` as a unit quaternion ``x, y, z, w`` with ``w >= 0`` (ROS's order)."""
-    return transform_to_pose(T, "xyz_quat_xyzw", degrees=True)[3:]
+    return geometry_quaternion(np.asarray(T, dtype=float)[:3, :3]).tolist()
 
 
 def rpy(T: np.ndarray) -> list[float]:

@@ -32,17 +32,15 @@ from __future__ import annotations
 import csv
 import io
 import re
-import warnings
 from dataclasses import dataclass
 from glob import glob
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from selfcal.errors import InputError, InputWarning
-from selfcal.geometry import (INVERSE_SUFFIX, exp_so3, invert_transform, make_transform, parse_pose_convention,
-                              pose_to_transform, repaired_rotations_message, transform_to_pose)
+from selfcal.errors import InputError
+from selfcal.geometry import (INVERSE_SUFFIX, RotationRepairs, exp_so3, invert_transform, make_transform,
+                              parse_pose_convention, pose_to_transform, transform_to_pose)
 from selfcal.io.structured import read_structured_file
 
 #: The text matrix layouts: numbers per pose, and how they fill ``T``.
@@ -93,14 +91,6 @@ def pose_csv_text(names: list[str], poses: np.ndarray, convention: str, *, degre
     return handle.getvalue()
 
 
-class _Repairs(list):
-    """The largest entry changes of the rotation matrices of one file re-orthonormalised, warned of once."""
-
-    def warn(self, path) -> None:
-        if self:
-            warnings.warn(f"{path}: {repaired_rotations_message(len(self), max(self))}", InputWarning, stacklevel=3)
-
-
 def _read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8", errors="strict")
@@ -132,7 +122,7 @@ def read_matrices(path: str | Path, layout: str = "rowmajor4x4") -> np.ndarray:
     file's length unit."""
     path = Path(path)
     size = MATRIX_LAYOUTS[layout]
-    poses, current, start, repairs = [], [], 0, _Repairs()
+    poses, current, start, repairs = [], [], 0, RotationRepairs()
     for number, line in enumerate(_read_text(path).splitlines(), start=1):
         text = line.split("#", 1)[0].strip()
         fields = [f for f in _NUMBER_SEPARATORS.split(text) if f]
@@ -219,7 +209,8 @@ def read_pose_table(path: str | Path, convention: str, *, degrees: bool) \
                          f"a {convention} pose has the columns {','.join(columns)} (and optionally image or station)")
     index = [header.index(c) for c in columns]
     name_column = next((c for c in NAME_COLUMNS if c in header), None)
-    poses, names, repairs = [], [], _Repairs()
+    name_at = header.index(name_column) if name_column is not None else None
+    poses, names, repairs = [], [], RotationRepairs()
     for number, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
@@ -230,8 +221,8 @@ def read_pose_table(path: str | Path, convention: str, *, degrees: bool) \
             raise InputError(f"{path}: line {number}: expected numbers in columns {', '.join(columns)}") from None
         except InputError as error:
             raise InputError(f"{path}: line {number}: {error}") from None
-        if name_column is not None:
-            names.append(row[header.index(name_column)].strip() if header.index(name_column) < len(row) else "")
+        if name_at is not None:
+            names.append(row[name_at].strip() if name_at < len(row) else "")
     if not poses:
         raise InputError(f"{path}: no poses")
     repairs.warn(path)
@@ -258,14 +249,15 @@ def read_pose_yaml(path: str | Path, convention: str, *, degrees: bool) \
     data = read_structured_file(path)
     entries = data if isinstance(data, list) else [data]
     columns = csv_columns(convention)
-    poses, names, repairs = [], [], _Repairs()
+    poses, names, repairs = [], [], RotationRepairs()
     name_key = None
+    ros = parse_pose_convention(convention).kind == "quat_xyzw"
     for number, entry in enumerate(entries, start=1):
         where = f"{path}: pose {number}" if isinstance(data, list) else f"{path}"
         if not isinstance(entry, dict):
             raise InputError(f"{where}: expected a mapping of {', '.join(columns)}")
         flat = {str(k).lower(): v for k, v in entry.items()}
-        if parse_pose_convention(convention).kind == "quat_xyzw":
+        if ros:
             flat.update(_ros_pose(entry) or {})
         missing = [c for c in columns if c not in flat]
         if missing:
@@ -289,6 +281,8 @@ def read_pose_yaml(path: str | Path, convention: str, *, degrees: bool) \
 
 def _opencv_storage(path: Path) -> dict[str, np.ndarray]:
     """The matrices of an OpenCV FileStorage YAML file, by name."""
+    import yaml  # only here: the exports and plan import this module for its CSV writer
+
     text = _read_text(path)
     text = re.sub(r"^%YAML[: ]1\.\d+\s*$", "", text, count=1, flags=re.MULTILINE)
     text = re.sub(r"!!opencv-(?:nd-)?matrix", "", text)
@@ -403,7 +397,7 @@ def _read_one(path: Path, kind: str, argument: str | None, angle_unit: str | Non
         return read_pose_table(path, argument, degrees=degrees)
     if kind == "yaml":
         return read_pose_yaml(path, argument, degrees=degrees)
-    repairs = _Repairs()
+    repairs = RotationRepairs()
     arrays = _opencv_storage(path) if kind == "opencv_yaml" else _npz_arrays(path)
     poses = _poses_of_arrays(arrays, argument, path, repairs)
     repairs.warn(path)
@@ -413,7 +407,7 @@ def _read_one(path: Path, kind: str, argument: str | None, angle_unit: str | Non
 def _parse_format(pose_format: str, angle_unit: str | None) -> tuple[str, str | None, bool]:
     """``(kind, argument, inverse)`` of a ``--pose-format``."""
     inverse = pose_format.endswith(INVERSE_SUFFIX)
-    base = pose_format[:-len(INVERSE_SUFFIX)] if inverse else pose_format
+    base = pose_format.removesuffix(INVERSE_SUFFIX)
     kind, _, argument = base.partition(":")
     known = ", ".join(POSE_FORMATS)
     if kind in (*MATRIX_LAYOUTS, "visp_yaml") and not argument:
@@ -456,18 +450,29 @@ def read_pose_source(source: str, pose_format: str, *, angle_unit: str | None = 
         files = sorted((Path(f) for f in glob(source)), key=natural_key)
         if not files:
             raise InputError(f"--poses {source!r}: no file matches")
-        poses = []
-        for path in files:
-            one, _, _ = _read_one(path, kind, argument, angle_unit)
-            if len(one) != 1:
-                raise InputError(f"{path}: holds {len(one)} poses, but each file matching {source!r} is one pose")
-            poses.append(one[0])
-        poses, names, pairing = np.array(poses), [f.stem for f in files], "file"
+        poses = _one_pose_each(files, kind, argument, angle_unit, f"each file matching {source!r} is one pose")
+        names, pairing = [f.stem for f in files], "file"
     else:
         poses, names, pairing = _read_one(Path(source), kind, argument, angle_unit)
     if inverse:
         poses = invert_transform(poses)
-    return PoseFile(poses, names, pairing, "m" if kind == "visp_yaml" else None)
+    return PoseFile(poses, names, pairing, _length_unit(kind))
+
+
+def _one_pose_each(files: list[Path], kind: str, argument: str | None, angle_unit: str | None, why: str) -> np.ndarray:
+    """The one pose of each file ``(len(files), 4, 4)``; a file holding another number is refused, ``why``."""
+    poses = []
+    for path in files:
+        one, _, _ = _read_one(path, kind, argument, angle_unit)
+        if len(one) != 1:
+            raise InputError(f"{path}: holds {len(one)} poses, but {why}")
+        poses.append(one[0])
+    return np.array(poses)
+
+
+def _length_unit(kind: str) -> str | None:
+    """The length unit a pose format states (ViSP's files are in metres), else None."""
+    return "m" if kind == "visp_yaml" else None
 
 
 def read_poses(source: str, pose_format: str, *, angle_unit: str | None = None) -> tuple[np.ndarray, list[str] | None,
@@ -628,10 +633,8 @@ def pair_list_with_poses(list_file: str | Path, pose_format: str, *, angle_unit:
     """The images of a list file (:func:`read_pair_list`) with their poses, one file each; as
     :func:`pair_images_with_poses`."""
     images, files = read_pair_list(list_file)
-    reads = []
-    for file in files:
-        read = read_pose_source(file, pose_format, angle_unit=angle_unit)
-        if len(read.poses) != 1:
-            raise InputError(f"{file}: holds {len(read.poses)} poses, but {list_file} pairs one image with it")
-        reads.append(read)
-    return images, np.array([r.poses[0] for r in reads]), reads[0].length_unit, f"by the list {list_file}"
+    kind, argument, inverse = _parse_format(pose_format, angle_unit)
+    poses = _one_pose_each([Path(f) for f in files], kind, argument, angle_unit, f"{list_file} pairs one image with it")
+    if inverse:
+        poses = invert_transform(poses)
+    return images, poses, _length_unit(kind), f"by the list {list_file}"

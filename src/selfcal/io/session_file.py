@@ -22,14 +22,13 @@ station and the field.
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from selfcal.errors import InputError, InputWarning
+from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file, write_structured_file
-from selfcal.geometry import parse_pose_convention, pose_to_transform, repaired_rotations_message, transform_to_pose
+from selfcal.geometry import RotationRepairs, parse_pose_convention, pose_to_transform, transform_to_pose
 from selfcal.session import Session, Setup, WrittenPoses
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
@@ -101,7 +100,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
     if not isinstance(stations_data, list) or not stations_data:
         raise fail("field 'stations' must be a non-empty list of stations")
 
-    names, poses, written, points, images, repairs = [], [], [], [], [], []
+    names, poses, written, points, images, repairs = [], [], [], [], [], RotationRepairs()
     for index, entry in enumerate(stations_data):
         where = f"station #{index + 1}"
         if not isinstance(entry, dict):
@@ -133,8 +132,7 @@ def session_from_dict(data: object, *, source: str = "<session>") -> Session:
         names.append(name)
         images.append(image)
 
-    if repairs:
-        warnings.warn(f"{source}: {repaired_rotations_message(len(repairs), max(repairs))}", InputWarning, stacklevel=2)
+    repairs.warn(source)
     point_names = data.get("point_names")
     if point_names is not None:
         if not isinstance(point_names, list) or not all(isinstance(p, (str, int)) for p in point_names):

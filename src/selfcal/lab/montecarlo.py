@@ -152,8 +152,7 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
             result.failures = int((~good).sum())
             continue
         tasks = [(method, options, worlds[b % len(worlds)], points[b], poses[b]) for b in range(len(points))]
-        outcomes = (map(_calibrate_trial, tasks) if pool is None
-                    else pool.map(_calibrate_trial, tasks, chunksize=TRIALS_PER_TASK))
+        outcomes = map_trials(pool, _calibrate_trial, tasks)
         for outcome in outcomes:
             progress()
             if outcome is None:
@@ -175,6 +174,12 @@ def _calibrate_trial(task: tuple) -> tuple[dict[str, float], dict[str, float] | 
         return None
     std = None if calibration.uncertainty is None else bound_of(calibration.uncertainty)
     return errors_of(calibration.K, calibration.T_mount_camera, world), std
+
+
+def map_trials(pool: Executor | None, function, tasks: list) -> Iterator:
+    """``function`` over ``tasks``, in order: in this process, or in :func:`trial_pool`'s workers,
+    :data:`TRIALS_PER_TASK` at a time."""
+    return map(function, tasks) if pool is None else pool.map(function, tasks, chunksize=TRIALS_PER_TASK)
 
 
 @contextmanager

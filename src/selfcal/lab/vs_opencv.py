@@ -21,7 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from selfcal.geometry import make_transform
-from selfcal.lab.montecarlo import TRIALS_PER_TASK, LevelResult, TrialResults, errors_of, run_trials, world_bound
+from selfcal.lab.montecarlo import LevelResult, TrialResults, errors_of, map_trials, run_trials, world_bound
 from selfcal.lab.opencv_board import HAND_EYE_METHODS, NO_DISTORTION, BoardCalibration, calibrate_with_board
 from selfcal.motions import Tolerances
 from selfcal.noise import RobotNoise
@@ -88,7 +88,7 @@ def run_vs_opencv_level(stations: int, *, trials: int, methods, rng: np.random.G
     for name in wanted_opencv:
         result.methods[name] = TrialResults()
     tasks = [(points[b], object_points, poses[b], world.image_size) for b in range(trials if wanted_opencv else 0)]
-    boards = map(_board_trial, tasks) if pool is None else pool.map(_board_trial, tasks, chunksize=TRIALS_PER_TASK)
+    boards = map_trials(pool, _board_trial, tasks)
     for board in boards:
         for name in wanted_opencv:
             T_flange_camera = board.T_flange_camera[name.removeprefix("opencv-")]

@@ -84,11 +84,20 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
         distortion = Distortion.from_dict(data.get("distortion") or {})
     except (KeyError, TypeError, ValueError) as error:
         raise InputError(f"{where}: missing or malformed field ({error})") from None
+    return guesses_in_mm(session, K, T, points, distortion)
+
+
+def guesses_in_mm(session: Session, K: np.ndarray, T_mount_camera: np.ndarray, points_camera: np.ndarray,
+                  distortion: Distortion) -> Guesses:
+    """The planner's guesses for ``session``: its camera ``K``, the mount ``T_mount_camera (4, 4)`` and the points
+    ``points_camera (N, 3)`` in the reference camera's frame, lengths in the session's unit; the reference pose
+    from the session, everything in millimetres."""
     scale = length_to_mm(1.0, session.length_unit)
+    T = np.array(T_mount_camera, float)
     T[:3, 3] *= scale
     reference = session.stations[session.reference_index].T_base_flange.copy()
     reference[:3, 3] *= scale
-    return Guesses(K=K, image_size=session.image_size, T_mount_camera=T, points_camera=points * scale,
+    return Guesses(K=K, image_size=session.image_size, T_mount_camera=T, points_camera=points_camera * scale,
                    T_base_flange_reference=reference, distortion=distortion, setup=session.setup)
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from selfcal.errors import InputError
 from selfcal.vision.points import CrossDetector
 from selfcal.vision.image_files import read_image
+from selfcal.vision.markers import aruco_dictionary
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ class BoardDetector:
         self.board = board
         self._saddle = CrossDetector(window=4)
         if board.kind == "charuco":
-            dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary))
+            dictionary = aruco_dictionary(board.dictionary)
             marker = board.marker or 0.75 * board.square
             layout = cv2.aruco.CharucoBoard((board.cols, board.rows), board.square, marker, dictionary)
             layout.setLegacyPattern(board.legacy)

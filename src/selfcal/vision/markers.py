@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
+from selfcal.vision.points import _sample
 
 #: The AprilTag families OpenCV knows, by the name AprilTag gives them.
 APRILTAG_FAMILIES = ("16h5", "25h9", "36h10", "36h11")
@@ -33,10 +34,11 @@ class MarkerSpec:
 
     @property
     def n_corners(self) -> int:
-        return CORNERS * len(_dictionary(self.dictionary).bytesList)
+        return CORNERS * len(aruco_dictionary(self.dictionary).bytesList)
 
 
-def _dictionary(name: str):
+def aruco_dictionary(name: str):
+    """OpenCV's predefined marker dictionary ``name`` (``DICT_...``)."""
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
@@ -69,7 +71,7 @@ def refine_quad(image: np.ndarray, quad: np.ndarray, bits: int) -> np.ndarray:
     ``cornerSubPix``, 0.51 px and more with the others, against 0.04 px from the edges: tests/vision/test_markers.py).
     The middle of a straight edge's rise stays put under any symmetric blur.
     """
-    image = image.astype(np.float32)
+    image = np.asarray(image, np.float32)
     cell = np.linalg.norm(np.roll(quad, -1, axis=0) - quad, axis=1).min() / (bits + 2)
     offsets = np.arange(-EDGE_SEARCH_PX, EDGE_SEARCH_PX + EDGE_STEP_PX / 2, EDGE_STEP_PX)
     offsets = offsets[np.abs(offsets) <= max(cell / 3, 2 * EDGE_STEP_PX)]
@@ -80,8 +82,7 @@ def refine_quad(image: np.ndarray, quad: np.ndarray, bits: int) -> np.ndarray:
         outward = np.array([along[1], -along[0]]) / np.linalg.norm(along)  # clockwise quad: the left of a -> b
         base = a + np.outer(np.linspace(*EDGE_SPAN, EDGE_SAMPLES), along)
         where = base[:, None, :] + offsets[None, :, None] * outward
-        profile = cv2.remap(image, where[..., 0].astype(np.float32), where[..., 1].astype(np.float32),
-                            cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        profile = _sample(image, where[..., 0], where[..., 1])
         step = np.diff(profile, axis=1)  # bright outside: rising outwards
         # the edge is the centroid of the rise, which keeps the sub-pixel information that the pixels' areas hold
         # (the peak of a bilinear profile sticks to the pixel boundaries when the edge is along a pixel row)
@@ -106,24 +107,26 @@ class MarkerDetector:
 
     def __init__(self, spec: MarkerSpec):
         self.board = spec
-        dictionary = _dictionary(spec.dictionary)
+        dictionary = aruco_dictionary(spec.dictionary)
         self._bits = dictionary.markerSize
+        self._n_corners = CORNERS * len(dictionary.bytesList)
         parameters = cv2.aruco.DetectorParameters()
         parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         self._detector = cv2.aruco.ArucoDetector(dictionary, parameters)
 
     def detect(self, image: np.ndarray) -> np.ndarray:
         """Corner pixels ``(n_corners, 2)`` by point id (``4 * marker + corner``), NaN for corners not found."""
-        corners = np.full((self.board.n_corners, 2), np.nan)
+        corners = np.full((self._n_corners, 2), np.nan)
         found, ids, _ = self._detector.detectMarkers(image)
         if ids is None:
             return corners
         ids = ids.ravel()
         unique, counts = np.unique(ids, return_counts=True)
         once = np.isin(ids, unique[counts == 1])
+        image32 = np.asarray(image, np.float32)  # converted once for every marker's edges
         for marker, quad in zip(ids[once], np.asarray(found)[once]):
             quad = quad.reshape(CORNERS, 2).astype(float)
-            refined = refine_quad(image, quad, self._bits)
+            refined = refine_quad(image32, quad, self._bits)
             moved = np.linalg.norm(refined - quad, axis=1)
             if np.all(moved < 1.0):  # NaN (an edge not found) fails too: keep OpenCV's corners
                 quad = refined

@@ -75,12 +75,12 @@ def decode_image(message, msgtype: str) -> np.ndarray:
                          "bgra8, or a CompressedImage")
     depth = 2 if message.encoding in ("mono16", "16UC1") else 1
     data = np.asarray(message.data, dtype=np.uint8)
-    if message.height < 1 or message.width < 1 or message.step < message.width * channels[message.encoding] * depth \
-            or data.size < message.height * message.step:
+    row_bytes = message.width * channels[message.encoding] * depth
+    if message.height < 1 or message.width < 1 or message.step < row_bytes or data.size < message.height * message.step:
         raise InputError(f"an Image of {message.width} x {message.height} {message.encoding} pixels, step "
                          f"{message.step}, holds {data.size} bytes: it is empty or cut short")
     rows = data[:message.height * message.step].reshape(message.height, message.step)
-    pixels = rows[:, :message.width * channels[message.encoding] * depth]
+    pixels = rows[:, :row_bytes]
     if depth == 2:
         pixels = pixels.view(">u2" if message.is_bigendian else "<u2")
         return (pixels.astype(np.float64) / 257.0).round().astype(np.uint8).reshape(message.height, message.width)

@@ -43,14 +43,15 @@ def affine_resection(T_base_flange: np.ndarray, points_px: np.ndarray):
         The marks' pixels, NaN where not seen.
     """
     seen = np.all(np.isfinite(points_px), axis=2)
-    marks = np.flatnonzero(seen.sum(axis=0) >= 2)
+    counts = seen.sum(axis=0)
+    marks = np.flatnonzero(counts >= 2)
     if len(marks) == 0:
         return None
     station, column = np.nonzero(seen[:, marks])
     x = points_px[:, marks][station, column]
     t, Q = T_base_flange[station, :3, 3], T_base_flange[station, :3, :3]
     starts = [np.zeros((len(marks), 3))]
-    lifted = _lifted_offsets(t, Q, x, column, seen[:, marks].sum(axis=0))
+    lifted = _lifted_offsets(t, Q, x, column, counts[marks])
     if lifted is not None:
         starts.append(lifted)
     best = None
@@ -81,9 +82,9 @@ def _lifted_offsets(t, Q, x, column, counts) -> np.ndarray | None:
     design[:, :3], design[:, 3] = t - t.mean(axis=0), 1.0
     for k in range(K):
         design[column == k, 4 + 9 * k:13 + 9 * k] = Q[column == k].reshape(-1, 9)
-    if np.linalg.matrix_rank(design) < design.shape[1]:
+    solution, _, rank, _ = np.linalg.lstsq(design, x, rcond=None)  # (4 + 9K, 2): the u and v problems side by side
+    if rank < design.shape[1]:  # lstsq's rank has matrix_rank's tolerance
         return None
-    solution, *_ = np.linalg.lstsq(design, x, rcond=None)  # (4 + 9K, 2): the u and v problems side by side
     A = solution[:3].T
     # N_k = A ⊗ o_k, so o_k = sum(A * N_k) / |A|^2
     return np.array([(solution[4 + 9 * k:13 + 9 * k].T.reshape(2, 3, 3) * A[:, :, None]).sum(axis=(0, 1))
@@ -94,6 +95,8 @@ def _alternate(t, Q, x, column, offsets):
     """``(RMS px, A (2, 3), offsets (K, 3))`` of the affine model ``x = A (t + Q o_k) + b`` refined in turn from
     ``offsets``; None when a step is singular."""
     offsets = offsets.copy()
+    rows_of = [column == k for k in range(len(offsets))]
+    Q_of = [Q[rows] for rows in rows_of]
     for _ in range(ALTERNATING_ROUNDS):
         p = t + np.einsum("mij,mj->mi", Q, offsets[column])
         design = np.column_stack([p, np.ones(len(p))])
@@ -102,9 +105,8 @@ def _alternate(t, Q, x, column, offsets):
             return None
         A, b = solution[:3].T, solution[3]
         rest = x - t @ A.T - b
-        for k in range(len(offsets)):
-            rows = column == k
-            M = np.einsum("ij,mjk->mik", A, Q[rows]).reshape(-1, 3)  # A Q_j, two rows per observation
+        for k, (rows, Q_k) in enumerate(zip(rows_of, Q_of)):
+            M = np.einsum("ij,mjk->mik", A, Q_k).reshape(-1, 3)  # A Q_j, two rows per observation
             offsets[k] = np.linalg.lstsq(M, rest[rows].ravel(), rcond=None)[0]
     p = t + np.einsum("mij,mj->mi", Q, offsets[column])
     residual = x - p @ A.T - b
