@@ -16,7 +16,7 @@ from selfcal.errors import InputError
 from selfcal.vision.extract import extract
 from selfcal.geometry import make_transform
 from selfcal.io.pose_files import natural_key
-from selfcal.sim.render import background_card, board_card, render_world
+from selfcal.sim.render import background_card, board_card, dot_grid_card, render_world
 from selfcal.sim.scenes import rich_world
 from selfcal.sim.world import World
 from selfcal.solvers import calibrate
@@ -66,11 +66,12 @@ def test_template_tracking_from_seeds(tmp_path):
     assert errors_of(calibration.K, calibration.T_flange_camera, WORLD)["rotation_deg"] < 0.2
 
 
-def board_world(rolls_deg):
-    """A chessboard 500 mm in front of the reference camera; stations roll the camera about its axis."""
+def board_world(rolls_deg, translations: bool = True, card_of=board_card):
+    """A chessboard (or another ``card_of(T_base_card, 7, 4, 40.0)``) 500 mm in front of the reference camera;
+    stations roll the camera about its axis (and three pure translations follow, if asked)."""
     T_base_camera = WORLD.T_base_flange[0] @ WORLD.T_flange_camera
     T_card = T_base_camera @ make_transform(np.eye(3), [-120.0, -75.0, 500.0])
-    card, corners = board_card(T_card, 7, 4, 40.0)
+    card, corners = card_of(T_card, 7, 4, 40.0)
     T_flange_camera = WORLD.T_flange_camera
     poses = [WORLD.T_base_flange[0]]
     rng = np.random.default_rng(3)
@@ -78,7 +79,7 @@ def board_world(rolls_deg):
         turn = make_transform(Rotation.from_euler("zx", [roll, rng.uniform(-8, 8)], degrees=True).as_matrix(),
                               rng.uniform(-30, 30, 3))
         poses.append(T_base_camera @ turn @ np.linalg.inv(T_flange_camera))
-    for d in ([40, 0, 0], [0, 40, 0], [0, 0, 40]):
+    for d in ([40, 0, 0], [0, 40, 0], [0, 0, 40])[:3 if translations else 0]:
         poses.append(make_transform(poses[0][:3, :3], poses[0][:3, 3] + d))
     world = World(K=WORLD.K, T_flange_camera=T_flange_camera, points_base=corners, T_base_flange=np.array(poses),
                   names=tuple(f"s{i:02d}" for i in range(len(poses))), kinds=("?",) * len(poses),
@@ -94,6 +95,31 @@ def test_chessboard_numbering_follows_the_robot_even_when_the_camera_rolls_over(
                       session_dir=tmp_path).session
     error = session.points_px - world.project()
     assert np.nanmax(np.abs(error)) < 0.2
+
+
+@pytest.mark.parametrize("bright", [True, False])
+def test_a_circle_grid_dark_or_bright_by_id(tmp_path, bright):
+    world, card = board_world([15, -25, 30, 160], card_of=lambda *grid: dot_grid_card(*grid, bright=bright))
+    paths = render_world(world, tmp_path, rng=np.random.default_rng(6),
+                         cards=[card, background_card(world, np.random.default_rng(7))])
+    session = extract(paths, world.T_base_flange, length_unit="mm", detector="circlegrid:7x4",
+                      session_dir=tmp_path).session
+    error = session.points_px - world.project()
+    assert np.isfinite(error).all() and np.max(np.abs(error)) < 0.2
+    calibration = calibrate(session, "refined", pixel_noise_px=0.1)
+    assert calibration.verdict == "good"
+    assert_within_standard_errors(calibration, world, 4)
+
+
+def test_chessboard_numbering_follows_the_robots_rotations_without_pure_translations(tmp_path):
+    world, card = board_world([20, 150, -160, 100, 95, -120], translations=False)
+    paths = render_world(world, tmp_path, rng=np.random.default_rng(4),
+                         cards=[card, background_card(world, np.random.default_rng(5))])
+    extracted = extract(paths, world.T_base_flange, length_unit="mm", detector="chessboard:7x4",
+                        session_dir=tmp_path)
+    error = extracted.session.points_px - world.project()
+    assert np.nanmax(np.abs(error)) < 0.2
+    assert not any("numbering" in note for note in extracted.notes)
 
 
 def test_extract_on_the_command_line_with_csv_poses_and_overlays(rendered, tmp_path):

@@ -51,7 +51,8 @@ NOTES_SHOWN = 20
               help="Angle unit of CSV poses with Euler angles or rotation vectors.")
 @click.option("--detector", required=True, metavar="D",
               help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS, "
-                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy], aruco:DICT or apriltag:FAMILY "
+                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy], circlegrid:COLSxROWS (dots, dark or bright), "
+                   "aruco:DICT or apriltag:FAMILY "
                    "(marker corners, id 4 * marker + corner; Kalibr's AprilGrid is apriltag:36h11).")
 @click.option("--points", default=None, metavar="SPEC",
               help="auto:N, board or marker corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "

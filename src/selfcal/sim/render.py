@@ -96,6 +96,26 @@ def chessboard_texture(cols: int, rows: int, square_mm: float, *, texels_per_mm:
     return texture, size, corners
 
 
+def dot_grid_texture(cols: int, rows: int, pitch_mm: float, *, bright: bool = True, texels_per_mm: float = 8.0,
+                     diameter: float = 0.5) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
+    """A circle grid: ``cols x rows`` filled dots ``diameter`` pitches wide, bright on a dark card (or dark on a
+    bright one), with a margin of one pitch.
+
+    Returns the texture, the card size in mm and the dot centres in card coordinates ``(cols * rows, 2)``
+    (row-major).
+    """
+    ink, paper = (0.9, 0.1) if bright else (0.1, 0.9)
+    size = ((cols + 1) * pitch_mm, (rows + 1) * pitch_mm)
+    texture = _texture_canvas(size, texels_per_mm, paper)
+    centres = (np.mgrid[1:rows + 1, 1:cols + 1].reshape(2, -1).T[:, ::-1]) * pitch_mm
+    shift = 4  # sub-texel drawing precision; texel i is centred on card coordinate (i + 0.5) / texels_per_mm
+    radius = int(round(diameter / 2 * pitch_mm * texels_per_mm * (1 << shift)))
+    for x, y in centres * texels_per_mm - 0.5:
+        cv2.circle(texture, (int(round(x * (1 << shift))), int(round(y * (1 << shift)))), radius, ink, -1,
+                   cv2.LINE_AA, shift)
+    return texture, size, centres
+
+
 def _look_at(origin: np.ndarray, normal_towards: np.ndarray, up_hint: np.ndarray) -> np.ndarray:
     z = -normal_towards / np.linalg.norm(normal_towards)  # card z points away from the viewer
     x = np.cross(up_hint, z)
@@ -133,6 +153,14 @@ def board_card(T_base_card: np.ndarray, cols: int, rows: int, square_mm: float) 
     """A chessboard card and its inner corners in the base frame ``(cols * rows, 3)``."""
     texture, size, corners = chessboard_texture(cols, rows, square_mm)
     points = corners @ T_base_card[:3, :2].T + T_base_card[:3, 3]
+    return Card(T_base_card, size, texture), points
+
+
+def dot_grid_card(T_base_card: np.ndarray, cols: int, rows: int, pitch_mm: float, *,
+                  bright: bool = True) -> tuple[Card, np.ndarray]:
+    """A circle-grid card (:func:`dot_grid_texture`) and its dot centres in the base frame ``(cols * rows, 3)``."""
+    texture, size, centres = dot_grid_texture(cols, rows, pitch_mm, bright=bright)
+    points = centres @ T_base_card[:3, :2].T + T_base_card[:3, 3]
     return Card(T_base_card, size, texture), points
 
 

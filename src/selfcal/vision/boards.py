@@ -1,4 +1,4 @@
-"""Calibration-board corners with OpenCV: chessboards and ChArUco boards.
+"""Calibration-board corners with OpenCV: chessboards, ChArUco boards and circle grids.
 
 selfcal does not need a board; boards serve as a source of well-localised "arbitrary" points (any two or
 more corners) and for the board-based reference pipeline of :mod:`selfcal.lab.opencv_board`.
@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.vision.points import CrossDetector
+from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.image_files import read_image
 from selfcal.vision.markers import aruco_dictionary
 
@@ -24,11 +24,12 @@ class BoardSpec:
     Attributes
     ----------
     kind : str
-        ``"chessboard"`` or ``"charuco"``.
+        ``"chessboard"``, ``"charuco"`` or ``"circlegrid"`` (a symmetric grid of dots, dark or bright).
     cols, rows : int
-        Chessboard: inner corners per row and column. ChArUco: squares per row and column.
+        Chessboard: inner corners per row and column. ChArUco: squares per row and column. Circle grid: dots
+        per row and column.
     square : float
-        Square side length (any length unit; board coordinates come out in it).
+        Square side length, or the circle grid's pitch (any length unit; board coordinates come out in it).
     dictionary : str or None
         ChArUco: the ArUco dictionary name, e.g. ``DICT_5X5_1000``.
     marker : float or None
@@ -48,14 +49,20 @@ class BoardSpec:
     legacy: bool = False
 
     @property
+    def is_grid(self) -> bool:
+        """Whether the corners are a bare grid, numbered by a detector from either end (a chessboard, a circle
+        grid; :func:`chessboard_orders`)."""
+        return self.kind in ("chessboard", "circlegrid")
+
+    @property
     def n_corners(self) -> int:
-        if self.kind == "chessboard":
+        if self.is_grid:
             return self.cols * self.rows
         return (self.cols - 1) * (self.rows - 1)
 
     def object_points(self) -> np.ndarray:
         """Corner positions ``(n_corners, 3)`` on the board plane (z = 0), indexed by corner id."""
-        if self.kind == "chessboard":
+        if self.is_grid:
             grid = np.mgrid[0:self.cols, 0:self.rows].T.reshape(-1, 2)
         else:
             grid = np.mgrid[1:self.cols, 1:self.rows].T.reshape(-1, 2)
@@ -63,12 +70,15 @@ class BoardSpec:
 
 
 def parse_board(spec: str) -> BoardSpec:
-    """Parse ``chessboard:COLSxROWS[:SQUARE]`` or ``charuco:COLSxROWS:SQUARE:DICT[:MARKER][:legacy]``."""
+    """Parse ``chessboard:COLSxROWS[:SQUARE]``, ``circlegrid:COLSxROWS[:PITCH]`` or
+    ``charuco:COLSxROWS:SQUARE:DICT[:MARKER][:legacy]``."""
     parts = spec.split(":")
     try:
         cols, rows = (int(v) for v in parts[1].lower().split("x"))
-        if parts[0] == "chessboard" and len(parts) in (2, 3):
-            return BoardSpec("chessboard", cols, rows, float(parts[2]) if len(parts) == 3 else 1.0)
+        if cols < 2 or rows < 2:
+            raise ValueError
+        if parts[0] in ("chessboard", "circlegrid") and len(parts) in (2, 3):
+            return BoardSpec(parts[0], cols, rows, float(parts[2]) if len(parts) == 3 else 1.0)
         if parts[0] == "charuco" and 4 <= len(parts) <= 6:
             if not hasattr(cv2.aruco, parts[3]):
                 raise InputError(f"board {spec!r}: unknown ArUco dictionary {parts[3]!r}")
@@ -80,7 +90,8 @@ def parse_board(spec: str) -> BoardSpec:
             return BoardSpec("charuco", cols, rows, float(parts[2]), parts[3], sizes[0] if sizes else None, legacy)
     except (IndexError, ValueError):
         pass
-    raise InputError(f"board {spec!r}: write chessboard:COLSxROWS[:SQUARE] (inner corners) or "
+    raise InputError(f"board {spec!r}: write chessboard:COLSxROWS[:SQUARE] (inner corners, 2 or more each way), "
+                     "circlegrid:COLSxROWS[:PITCH] (dots) or "
                      "charuco:COLSxROWS:SQUARE:DICT[:MARKER][:legacy] (squares; the marker smaller than the square; "
                      "legacy for boards made before OpenCV 4.6 with an even number of rows), e.g. "
                      "charuco:12x9:60:DICT_5X5_1000:45")
@@ -92,12 +103,14 @@ class BoardDetector:
     OpenCV finds the corners (``findChessboardCorners``, falling back to ``findChessboardCornersSB``;
     ``CharucoDetector``); each corner is then moved to the saddle point of the intensity
     (:class:`~selfcal.vision.points.CrossDetector`), which is several times more accurate than
-    ``cornerSubPix`` on rendered boards (docs/detection.md).
+    ``cornerSubPix`` on rendered boards (docs/detection.md). A circle grid's dots are found by
+    ``findCirclesGrid`` (dark dots, then bright ones in the inverted image) and each moved to the centre of the
+    ellipse fitted to its edge (:class:`~selfcal.vision.points.CircleDetector`).
     """
 
     def __init__(self, board: BoardSpec):
         self.board = board
-        self._saddle = CrossDetector(window=4)
+        self._saddle = CircleDetector() if board.kind == "circlegrid" else CrossDetector(window=4)
         if board.kind == "charuco":
             dictionary = aruco_dictionary(board.dictionary)
             marker = board.marker or 0.75 * board.square
@@ -116,6 +129,8 @@ class BoardDetector:
                 found, points = cv2.findChessboardCornersSB(image, size, flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
             if found:
                 corners[:] = points.reshape(-1, 2)
+        elif self.board.kind == "circlegrid":
+            corners[:] = _find_circle_grid(image, (self.board.cols, self.board.rows))
         else:
             points, ids, _, _ = self._charuco.detectBoard(image)
             if ids is not None:
@@ -128,9 +143,24 @@ class BoardDetector:
         return corners
 
 
+def _find_circle_grid(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The dots of a symmetric ``size = (cols, rows)`` grid ``(cols * rows, 2)``, dark dots first, then bright
+    ones; NaN when neither is found. The blob detector takes dots from 3 px across up to a fifth of the image."""
+    params = cv2.SimpleBlobDetector_Params()
+    params.minArea = 7.0
+    params.maxArea = 0.04 * image.size
+    params.minDistBetweenBlobs = 2.0
+    blobs = cv2.SimpleBlobDetector_create(params)
+    for gray in (image, 255 - image):
+        found, centres = cv2.findCirclesGrid(gray, size, flags=cv2.CALIB_CB_SYMMETRIC_GRID, blobDetector=blobs)
+        if found:
+            return centres.reshape(-1, 2).astype(float)
+    return np.full((size[0] * size[1], 2), np.nan)
+
+
 def chessboard_orders(cols: int, rows: int) -> list[np.ndarray]:
-    """The numberings under which a chessboard's inner-corner grid looks the same: itself and turned by
-    180 degrees (and by 90 and 270 when square)."""
+    """The numberings under which a chessboard's inner-corner grid (or a circle grid) looks the same: itself and
+    turned by 180 degrees (and by 90 and 270 when square)."""
     grid = np.arange(cols * rows).reshape(rows, cols)
     orders = [grid.ravel(), grid[::-1, ::-1].ravel()]
     if cols == rows:
@@ -165,13 +195,13 @@ def orient_chessboards(corners: np.ndarray, reference: int, cols: int, rows: int
 
 
 def detect_in_files(paths, board: BoardSpec, reference: int = 0) -> np.ndarray:
-    """Board corners in every image file, ``(S, n_corners, 2)``, NaN where not found; a chessboard's
-    numbering is made consistent with image ``reference`` (:func:`orient_chessboards`)."""
+    """Board corners in every image file, ``(S, n_corners, 2)``, NaN where not found; a chessboard's (or circle
+    grid's) numbering is made consistent with image ``reference`` (:func:`orient_chessboards`)."""
     detector = BoardDetector(board)
     images = []
     for path in paths:
         images.append(read_image(path))
     corners = np.array([detector.detect(image) for image in images])
-    if board.kind == "chessboard":
+    if board.is_grid:
         corners = orient_chessboards(corners, reference, board.cols, board.rows)
     return corners

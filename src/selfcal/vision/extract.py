@@ -7,7 +7,8 @@
 * ``template``: a patch around each point of the reference image, found again by correlation;
 * ``features``: natural scene points (SIFT keypoints matched between the stations and bootstrapped through
   the robot's motion, :mod:`selfcal.vision.feature_tracking`): no board, no markers;
-* ``chessboard:COLSxROWS`` (inner corners) and ``charuco:COLSxROWS:SQUARE_MM:DICT``: board corners by id,
+* ``chessboard:COLSxROWS`` (inner corners), ``charuco:COLSxROWS:SQUARE_MM:DICT`` and ``circlegrid:COLSxROWS``
+  (a symmetric grid of dots, dark or bright): board corners (dot centres) by id,
   so that any two or more corners can serve as the "arbitrary" points (the board's geometry is not used);
 * ``aruco:DICT`` and ``apriltag:FAMILY`` (Kalibr's AprilGrid is ``apriltag:36h11``): the four corners of every
   marker in view, by id (``4 * marker + corner``, :mod:`selfcal.vision.markers`); no layout is needed.
@@ -16,8 +17,8 @@ Points (``--points``): ``auto:N`` (N strong, well-spread points of the reference
 the N tracks seen at the most stations, spread in the image and in depth), board corner ids (``0,475``), or
 pixel seeds in the reference image (``u,v;u,v``; a single seed ends with ``;``).
 
-Correspondence: boards by id (:mod:`selfcal.vision.board_tracking`; a chessboard's 180-degree ambiguity is
-resolved against the reference and the robot's motion). Other detectors are tracked by
+Correspondence: boards by id (:mod:`selfcal.vision.board_tracking`; a grid's 180-degree ambiguity is
+resolved against the reference and the robot's motion, :mod:`selfcal.vision.board_numbering`). Other detectors are tracked by
 :mod:`selfcal.vision.tracking`: first from the SIFT matches around each point, then, once a rough
 calibration of the assigned points exists, with the robot's recorded motion; a point goes where exactly one
 candidate is near its prediction, else it is null (lost or ambiguous) at that image.
@@ -48,7 +49,7 @@ from selfcal.vision.tracking import (CandidateMatcher, PointTracker, TemplateMat
                                      parse_points_spec)
 
 DETECTORS = ("circles", "crosses", "template", "features", "chessboard:COLSxROWS", "charuco:COLSxROWS:SQUARE_MM:DICT",
-             "aruco:DICT", "apriltag:FAMILY")
+             "circlegrid:COLSxROWS", "aruco:DICT", "apriltag:FAMILY")
 
 
 @dataclass(frozen=True)
@@ -172,7 +173,7 @@ def extract(images: list[Path], poses: np.ndarray, *, length_unit: str, detector
 def _track(detector: str, inputs: TrackingInput, points: str | None, mask: np.ndarray | None, jobs: int) -> Tracks:
     """The tracker of ``detector`` over ``inputs``, run."""
     tracker: PointTracker
-    if detector.startswith(("chessboard:", "charuco:")):
+    if detector.startswith(("chessboard:", "charuco:", "circlegrid:")):
         tracker = BoardTracker(inputs, BoardDetector(parse_board(detector)), parse_points_spec(points, board=True))
     elif detector.startswith(("aruco:", "apriltag:")):
         tracker = BoardTracker(inputs, MarkerDetector(parse_markers(detector)), parse_points_spec(points, board=True))

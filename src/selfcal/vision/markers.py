@@ -31,6 +31,7 @@ class MarkerSpec:
 
     dictionary: str
     kind: str = "markers"
+    is_grid = False  # each corner has its id: no numbering to fix
 
     @property
     def n_corners(self) -> int:
