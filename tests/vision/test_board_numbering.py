@@ -14,7 +14,7 @@ pytestmark = pytest.mark.needs_cv2
 
 from selfcal.geometry import invert_transform, make_transform
 from selfcal.session import Setup
-from selfcal.vision.board_numbering import number_by_rotations
+from selfcal.vision.board_numbering import board_turns, check_pairing, number_by_rotations
 from selfcal.vision.boards import BoardSpec, chessboard_orders
 from selfcal.vision.tracking import TrackingInput
 
@@ -65,7 +65,8 @@ def test_every_view_is_numbered_like_the_reference_whatever_the_roll(setup, boar
     rng = np.random.default_rng(1)
     detected = np.array([view[orders[rng.integers(len(orders))]] if s else view for s, view in enumerate(truth)])
     assert not np.array_equal(detected, truth)
-    numbered, checked = number_by_rotations(detected, inputs_of(poses, setup), board)
+    inputs = inputs_of(poses, setup)
+    numbered, checked = number_by_rotations(detected, board_turns(detected, inputs, board), 0, board)
     assert checked
     np.testing.assert_array_equal(numbered, truth)
 
@@ -76,6 +77,20 @@ def test_poses_that_do_not_fit_the_views_change_nothing():
     poses = make_transform(Rotation.random(5, random_state=2).as_matrix(), np.zeros((5, 3)))
     detected = truth.copy()
     detected[2] = truth[2][::-1]
-    numbered, checked = number_by_rotations(detected, inputs_of(poses, Setup.EYE_IN_HAND), board)
+    inputs = inputs_of(poses, Setup.EYE_IN_HAND)
+    numbered, checked = number_by_rotations(detected, board_turns(detected, inputs, board), 0, board)
     assert not checked
     np.testing.assert_array_equal(numbered, detected)
+
+
+@pytest.mark.parametrize("setup", [Setup.EYE_IN_HAND, Setup.EYE_TO_HAND])
+def test_images_paired_with_the_wrong_poses_are_named(setup):
+    board = BoardSpec("chessboard", 9, 11, 20.0)
+    poses, truth = rolled_views(setup, board, [0, 20, 150, -160, 100, -95, 175, 60])
+    inputs = inputs_of(poses, setup)
+    assert check_pairing(truth, inputs, board) == []
+    swapped = poses.copy()
+    swapped[[2, 5]] = poses[[5, 2]]
+    [note] = check_pairing(truth, inputs_of(swapped, setup), board)
+    assert note.startswith("2 of 8 images turn otherwise than their poses: s2.png") and "s5.png" in note, note
+    assert "pair with the right poses" in note

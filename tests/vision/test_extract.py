@@ -119,7 +119,10 @@ def test_chessboard_numbering_follows_the_robots_rotations_without_pure_translat
                         session_dir=tmp_path)
     error = extracted.session.points_px - world.project()
     assert np.nanmax(np.abs(error)) < 0.2
-    assert not any("numbering" in note for note in extracted.notes)
+    assert not any("numbering" in note or "turn otherwise" in note for note in extracted.notes)
+    swapped = world.T_base_flange[[0, 1, 4, 3, 2, 5, 6]]  # images s02 and s04 paired with each other's poses
+    notes = extract(paths, swapped, length_unit="mm", detector="chessboard:7x4", session_dir=tmp_path).notes
+    assert notes[0].startswith("2 of 7 images turn otherwise than their poses: s02.png"), notes
 
 
 def test_extract_on_the_command_line_with_csv_poses_and_overlays(rendered, tmp_path):

@@ -252,6 +252,22 @@ VISP_K = np.array([[607.59, 0, 323.46], [0, 607.57, 243.26], [0, 0, 1]])  # fran
 VISP_EMC = (57.7148, -33.9261, -42.2745, 0.00178253, 0.00917657, 1.58178)  # published eMc, mm and theta-u
 
 
+def test_kuka3_images_paired_with_each_others_poses_are_named(kuka3, tmp_path):
+    """Two pose lines swapped (images 13 and 23, which the robot turned otherwise): extract names both, and
+    only them, before any calibration."""
+    folder, poses, _, _ = kuka3
+    swapped = poses.copy()
+    swapped[[12, 22]] = poses[[22, 12]]
+    images = [folder / f"{i:02d}.png" for i in range(1, 30)]
+    notes = extract(images, swapped, length_unit="mm", detector=KUKA_CHARUCO, points=KUKA_POINTS,
+                    session_dir=tmp_path).notes
+    assert notes[0].startswith("2 of 29 images turn otherwise than their poses: 13.png"), notes
+    assert "23.png" in notes[0]
+    assert not any("turn otherwise" in note for note in
+                   extract(images, poses, length_unit="mm", detector=KUKA_CHARUCO, points=KUKA_POINTS,
+                           session_dir=tmp_path).notes)
+
+
 def test_visp_general_motions_from_a_rough_prior(tmp_path):
     folder = folder_or_skip("visp-eye-in-hand")
     out = tmp_path / "visp.yaml"

@@ -13,6 +13,7 @@ either end (:func:`selfcal.vision.boards.chessboard_orders`). Two checks fix the
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -35,18 +36,65 @@ NUMBERING_POINTS = 40
 #: A numbering by rotations is kept when every board's orientation in the scene lies within this of the
 #: reference's (the other numberings lie 90 or 180 degrees away).
 ROTATION_TOLERANCE_DEG = 20.0
+#: An image whose board turns to the others differ from the flange's by more than this (median) is named.
+PAIRING_TOLERANCE_DEG = 15.0
+#: The pairing check uses the images with at least this many board corners.
+PAIRING_MIN_CORNERS = 6
 #: Station pairs whose flange rotation is this far from 0 and 180 degrees give the hand-eye rotation its axes.
 AXIS_MARGIN_DEG = 15.0
 
 
-def number_grids(corners: np.ndarray, inputs: TrackingInput, board: BoardSpec) -> tuple[np.ndarray, list[str]]:
-    """Every image's chessboard or circle-grid ``corners (S, C, 2)`` (image order, NaN where not found) numbered like the
-    reference image's, by the robot's rotations and then by prediction; the corners and a note when neither
-    check could be made."""
-    corners = orient_chessboards(corners, inputs.ref, board.cols, board.rows)
-    corners, by_rotations = number_by_rotations(corners, inputs, board)
-    corners, notes = check_chessboard_numbering(corners, inputs, board)
-    return corners, [] if by_rotations else notes
+@dataclass(frozen=True)
+class BoardTurns:
+    """The board's rotation in the camera at the images where enough of it is seen, beside the mount's.
+
+    Attributes
+    ----------
+    views : numpy.ndarray, shape (V,)
+        The images (indices into the tracker's images).
+    R_camera_board : numpy.ndarray, shape (V, O, 3, 3)
+        The board's rotation in the camera at each view under each numbering of
+        :func:`~selfcal.vision.boards.chessboard_orders` (one, ``O = 1``, for a board whose corners have ids).
+    R_scene_mount : numpy.ndarray, shape (V, 3, 3)
+        The recorded rotation of the camera's mount in the points' frame at each view.
+    """
+
+    views: np.ndarray
+    R_camera_board: np.ndarray
+    R_scene_mount: np.ndarray
+
+    def gaps(self, chosen: np.ndarray | None = None) -> np.ndarray:
+        """``(V, V)`` how far the angle of the board's turn between two views is from the flange's (degrees;
+        the diagonal NaN), for the numbering ``chosen (V,)`` or, if None, the numbering of each pair's second
+        view that fits best (a gap then says nothing of the numbering)."""
+        V = len(self.views)
+        i, j = np.triu_indices(V, 1)
+        flange = rotation_angle_deg(np.swapaxes(self.R_scene_mount[i], 1, 2) @ self.R_scene_mount[j])
+        first = self.R_camera_board[i, 0] if chosen is None else self.R_camera_board[i, chosen[i]]
+        second = self.R_camera_board[j] if chosen is None else self.R_camera_board[j, chosen[j]][:, None]
+        seen = rotation_angle_deg(first[:, None] @ np.swapaxes(second, -1, -2))  # (pairs, O)
+        gap = np.full((V, V), np.nan)
+        gap[i, j] = gap[j, i] = np.abs(seen - flange[:, None]).min(axis=1)
+        return gap
+
+
+def board_turns(corners: np.ndarray, inputs: TrackingInput, board: BoardSpec) -> BoardTurns | None:
+    """:class:`BoardTurns` of the images with the whole grid (a chessboard, a circle grid) or at least
+    :data:`PAIRING_MIN_CORNERS` corners (a ChArUco board) in ``corners (S, C, 2)``; None with fewer than
+    three such images or when OpenCV cannot calibrate them."""
+    if board.is_grid:
+        views = np.flatnonzero(np.all(np.isfinite(corners), axis=(1, 2)))
+        turns = _object_turns(board, chessboard_orders(board.cols, board.rows))
+    else:
+        views = np.flatnonzero(np.isfinite(corners).all(axis=2).sum(axis=1) >= PAIRING_MIN_CORNERS)
+        turns = np.eye(3)[None]
+    if len(views) < 3:
+        return None
+    try:
+        R_camera_board = _camera_board_rotations(corners[views], board, inputs.size)
+    except cv2.error:
+        return None
+    return BoardTurns(views, R_camera_board[:, None] @ turns[None], inputs.T_scene_mount[views, :3, :3])
 
 
 def _object_turns(board: BoardSpec, orders: list[np.ndarray]) -> np.ndarray:
@@ -60,18 +108,61 @@ def _object_turns(board: BoardSpec, orders: list[np.ndarray]) -> np.ndarray:
 
 
 def _camera_board_rotations(corners: np.ndarray, board: BoardSpec, size: tuple[int, int]) -> np.ndarray:
-    """The board's rotation in each camera ``R_camera_board (V, 3, 3)`` for the views ``corners (V, C, 2)``, from
-    OpenCV's calibration of them (any numbering of the grid gives the same camera); when that camera is
-    implausible (views that only roll about the board's normal leave the focal length free), from each view's
-    pose with a focal length of the image's width (a wrong one tilts the board but keeps its roll)."""
-    objects = [board.object_points().astype(np.float32)] * len(corners)
-    images = [view.astype(np.float32) for view in corners]
+    """The board's rotation in each camera ``R_camera_board (V, 3, 3)`` for the views ``corners (V, C, 2)`` (NaN
+    where not found), from OpenCV's calibration of them (any numbering of a grid gives the same camera); when that
+    camera is implausible (views that only roll about the board's normal leave the focal length free), from each
+    view's pose with a focal length of the image's width (a wrong one tilts the board but keeps its roll)."""
+    seen = [np.all(np.isfinite(view), axis=1) for view in corners]
+    objects = [board.object_points()[found].astype(np.float32) for found in seen]
+    images = [view[found].astype(np.float32) for view, found in zip(corners, seen)]
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     _, K, _, rvecs, _ = cv2.calibrateCamera(objects, images, size, None, None, flags=flags)
     if not 0.1 < K[0, 0] / max(size) < 10.0:
         K = np.array([[max(size), 0.0, size[0] / 2], [0.0, max(size), size[1] / 2], [0.0, 0.0, 1.0]])
         rvecs = [cv2.solvePnP(o, i, K, None)[1] for o, i in zip(objects, images)]
     return Rotation.from_rotvec(np.array(rvecs).reshape(-1, 3)).as_matrix()
+
+
+def _mispaired(turns: BoardTurns) -> np.ndarray:
+    """``(V,)`` the median gap of each view's turns to the others (degrees, :meth:`BoardTurns.gaps`)."""
+    return np.nanmedian(turns.gaps(), axis=1)
+
+
+def pairing_notes(turns: BoardTurns | None, inputs: TrackingInput) -> list[str]:
+    """A note naming the images whose board turns to the other images differ from the flange's by more than
+    :data:`PAIRING_TOLERANCE_DEG` (median), if any: such an image and its pose do not belong together.
+
+    Only angles are compared (a hand-eye rotation keeps them), so this needs no calibration; it sees images
+    paired with the wrong poses, or poses in another convention, wherever the flange turns between images
+    (not among pure translations).
+    """
+    if turns is None:
+        return []
+    mismatch = _mispaired(turns)
+    wrong = np.flatnonzero(mismatch > PAIRING_TOLERANCE_DEG)
+    if not len(wrong):
+        return []
+    named = ", ".join(f"{inputs.images[turns.views[v]].name} ({mismatch[v]:.0f} deg)" for v in wrong[:3])
+    more = f" and {len(wrong) - 3} more" if len(wrong) > 3 else ""
+    return [f"{len(wrong)} of {len(turns.views)} images turn otherwise than their poses: {named}{more} (the median "
+            "gap between the board's turns to the other images and the flange's): check that the images pair with "
+            "the right poses (their order, or the poses' image column) and the poses' convention"]
+
+
+def check_pairing(corners: np.ndarray, inputs: TrackingInput, board: BoardSpec) -> list[str]:
+    """:func:`pairing_notes` of a board's numbered ``corners (S, C, 2)``."""
+    return pairing_notes(board_turns(corners, inputs, board), inputs)
+
+
+def number_grids(corners: np.ndarray, inputs: TrackingInput, board: BoardSpec) -> tuple[np.ndarray, list[str]]:
+    """Every image's chessboard or circle-grid ``corners (S, C, 2)`` (image order, NaN where not found) numbered
+    like the reference image's, by the robot's rotations and then by prediction; the corners and the notes of
+    :func:`pairing_notes` and of a numbering that neither check could make."""
+    corners = orient_chessboards(corners, inputs.ref, board.cols, board.rows)
+    turns = board_turns(corners, inputs, board)
+    corners, by_rotations = number_by_rotations(corners, turns, inputs.ref, board)
+    corners, notes = check_chessboard_numbering(corners, inputs, board)
+    return corners, [*pairing_notes(turns, inputs), *([] if by_rotations else notes)]
 
 
 def _hand_eye_rotation(R_scene_mount: np.ndarray, R_camera_board: np.ndarray) -> np.ndarray | None:
@@ -92,62 +183,52 @@ def _hand_eye_rotation(R_scene_mount: np.ndarray, R_camera_board: np.ndarray) ->
         return Rotation.align_vectors(unit_M, unit_N, weights=np.sin(np.radians(angle[use])))[0].as_matrix()
 
 
-def _angle_costs(R_scene_mount: np.ndarray, R_views: np.ndarray, chosen: np.ndarray, v: int) -> np.ndarray:
-    """For view ``v`` and each numbering ``R_views (V, O, 3, 3)``, how far the board's turns to the other views
-    (their numbering ``chosen``) are from the flange's, in angle alone (which needs no hand-eye rotation)."""
-    others = [w for w in range(len(R_scene_mount)) if w != v]
-    flange = rotation_angle_deg(np.swapaxes(R_scene_mount[others], 1, 2) @ R_scene_mount[v])
-    costs = []
-    for R in R_views[v]:
-        board = rotation_angle_deg(R_views[others, chosen[others]] @ R.T)
-        costs.append(np.abs(board - flange).sum())
-    return np.array(costs)
+def number_by_rotations(corners: np.ndarray, turns: BoardTurns | None, reference: int,
+                        board: BoardSpec) -> tuple[np.ndarray, bool]:
+    """Renumber the fully found grids in ``corners (S, C, 2)`` so that the board keeps one orientation in the
+    scene through the recorded rotations (``turns``, :func:`board_turns`); the corners and whether the check
+    was made.
 
-
-def number_by_rotations(corners: np.ndarray, inputs: TrackingInput, board: BoardSpec) -> tuple[np.ndarray, bool]:
-    """Renumber the fully found chessboards in ``corners (S, C, 2)`` so that the board keeps one orientation in
-    the scene through the recorded rotations; the corners and whether the check was made.
-
-    The numbering of each view is first chosen by the angles of its turns to the others (conjugation by the
-    unknown hand-eye rotation keeps a rotation's angle), then, the hand-eye rotation fitted to the turns'
-    axes, by the board's orientation in the scene against the reference's. Nothing changes, and the check is
-    not made, with fewer than three full views, no turn between them, or a view no numbering fits within
-    :data:`ROTATION_TOLERANCE_DEG` (poses in another convention, say).
+    The images whose turns do not fit their poses whatever their numbering (:func:`pairing_notes`) are left
+    out. The numbering of each other view is first chosen by the angles of its turns to the others (the median
+    gap; a hand-eye rotation keeps angles), then, the hand-eye rotation fitted to the turns' axes, by the
+    board's orientation in the scene against the reference's. Nothing changes, and the check is not made, with
+    fewer than three such views, no turn between them, or a view no numbering fits within
+    :data:`ROTATION_TOLERANCE_DEG`.
     """
-    full = np.flatnonzero(np.all(np.isfinite(corners), axis=(1, 2)))
-    if inputs.ref not in full or len(full) < 3:
+    if turns is None or reference not in turns.views:
         return corners, False
-    orders = chessboard_orders(board.cols, board.rows)
-    try:
-        R_camera_board = _camera_board_rotations(corners[full], board, inputs.size)
-    except cv2.error:
+    use = np.flatnonzero((_mispaired(turns) <= PAIRING_TOLERANCE_DEG) | (turns.views == reference))
+    if len(use) < 3:
         return corners, False
-    R_views = R_camera_board[:, None] @ _object_turns(board, orders)[None]  # (V, O, 3, 3)
-    R_scene_mount = inputs.T_scene_mount[full, :3, :3]
-    ref = int(np.flatnonzero(full == inputs.ref)[0])
-    chosen = np.zeros(len(full), int)
+    views, R_views, R_scene_mount = turns.views[use], turns.R_camera_board[use], turns.R_scene_mount[use]
+    ref = int(np.flatnonzero(views == reference)[0])
+    turns = BoardTurns(views, R_views, R_scene_mount)
+    chosen = np.zeros(len(views), int)
     for _ in range(NUMBERING_ROUNDS):
         before = chosen.copy()
-        for v in range(len(full)):
+        for v in range(len(views)):
             if v != ref:
-                chosen[v] = int(np.argmin(_angle_costs(R_scene_mount, R_views, chosen, v)))
+                costs = [np.nanmedian(turns.gaps(np.where(np.arange(len(views)) == v, o, chosen))[v])
+                         for o in range(R_views.shape[1])]
+                chosen[v] = int(np.argmin(costs))
         if np.array_equal(chosen, before):
             break
     for _ in range(NUMBERING_ROUNDS):
-        X = _hand_eye_rotation(R_scene_mount, R_views[np.arange(len(full)), chosen])
+        X = _hand_eye_rotation(R_scene_mount, R_views[np.arange(len(views)), chosen])
         if X is None:
             return corners, False
         R_scene_board = R_scene_mount[:, None] @ X @ R_views  # (V, O, 3, 3)
-        target = R_scene_board[ref, 0]
-        distance = rotation_angle_deg(R_scene_board @ target.T)  # (V, O)
+        distance = rotation_angle_deg(R_scene_board @ R_scene_board[ref, 0].T)  # (V, O)
         before, chosen = chosen, np.argmin(distance, axis=1)
         chosen[ref] = 0
         if np.array_equal(chosen, before):
             break
-    if np.max(distance[np.arange(len(full)), chosen]) > ROTATION_TOLERANCE_DEG:
+    if np.max(distance[np.arange(len(views)), chosen]) > ROTATION_TOLERANCE_DEG:
         return corners, False
+    orders = chessboard_orders(board.cols, board.rows)
     out = corners.copy()
-    for v, s in enumerate(full):
+    for v, s in enumerate(views):
         out[s] = corners[s][orders[chosen[v]]]
     return out, True
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.vision.board_numbering import number_grids
+from selfcal.vision.board_numbering import check_pairing, number_grids
 from selfcal.vision.boards import BoardDetector
 from selfcal.vision.status import TrackStatus
 from selfcal.vision.tracking import PointsSpec, Tracks, TrackingInput, farthest_point_sampling
@@ -64,7 +64,9 @@ class BoardTracker:
                  if not np.isfinite(corners[s]).any()]
         if board.is_grid:
             corners, more = number_grids(corners, self.inputs, board)
-            notes += more
+            notes = [*more, *notes]
+        elif board.kind == "charuco":  # a board's geometry gives its turns: do they follow the flange's?
+            notes = [*check_pairing(corners, self.inputs, board), *notes]
         if not np.all(np.isfinite(corners[ref]), axis=1).any():
             raise InputError(f"{images[ref].name} (the reference image): {missing}")
         ids = _chosen_ids(corners[ref], self.spec, board, images[ref].name)
