@@ -110,7 +110,7 @@ class BoardDetector:
 
     def __init__(self, board: BoardSpec):
         self.board = board
-        self._saddle = CircleDetector() if board.kind == "circlegrid" else CrossDetector(window=4)
+        self._refiner = CircleDetector() if board.kind == "circlegrid" else CrossDetector(window=4)
         if board.kind == "charuco":
             dictionary = aruco_dictionary(board.dictionary)
             marker = board.marker or 0.75 * board.square
@@ -121,6 +121,7 @@ class BoardDetector:
     def detect(self, image: np.ndarray) -> np.ndarray:
         """Corner pixels ``(n_corners, 2)`` by corner id, NaN for corners not found."""
         corners = np.full((self.board.n_corners, 2), np.nan)
+        radii = None  # the dots' rough radii (a circle grid)
         if self.board.kind == "chessboard":
             size = (self.board.cols, self.board.rows)
             flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
@@ -130,22 +131,23 @@ class BoardDetector:
             if found:
                 corners[:] = points.reshape(-1, 2)
         elif self.board.kind == "circlegrid":
-            corners[:] = _find_circle_grid(image, (self.board.cols, self.board.rows))
+            corners[:], radii = _find_circle_grid(image, (self.board.cols, self.board.rows))
         else:
             points, ids, _, _ = self._charuco.detectBoard(image)
             if ids is not None:
                 corners[ids.ravel()] = points.reshape(-1, 2)
         seen = np.all(np.isfinite(corners), axis=1)
         if seen.any():
-            refined = self._saddle.refine(image, corners[seen])
+            refined = self._refiner.refine(image, corners[seen], radii)
             ok = np.all(np.isfinite(refined), axis=1) & (np.linalg.norm(refined - corners[seen], axis=1) < 1.0)
             corners[np.flatnonzero(seen)[ok]] = refined[ok]
         return corners
 
 
-def _find_circle_grid(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """The dots of a symmetric ``size = (cols, rows)`` grid ``(cols * rows, 2)``, dark dots first, then bright
-    ones; NaN when neither is found. The blob detector takes dots from 3 px across up to a fifth of the image."""
+def _find_circle_grid(image: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray | None]:
+    """The dots of a symmetric ``size = (cols, rows)`` grid ``(cols * rows, 2)`` and their radii, dark dots first,
+    then bright ones; NaN and None when neither is found. The blob detector takes dots from 3 px across up to a
+    fifth of the image."""
     params = cv2.SimpleBlobDetector_Params()
     params.minArea = 7.0
     params.maxArea = 0.04 * image.size
@@ -154,8 +156,12 @@ def _find_circle_grid(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     for gray in (image, 255 - image):
         found, centres = cv2.findCirclesGrid(gray, size, flags=cv2.CALIB_CB_SYMMETRIC_GRID, blobDetector=blobs)
         if found:
-            return centres.reshape(-1, 2).astype(float)
-    return np.full((size[0] * size[1], 2), np.nan)
+            centres = centres.reshape(-1, 2).astype(float)
+            keys = blobs.detect(gray)
+            xy = np.array([k.pt for k in keys])
+            nearest = np.argmin(np.linalg.norm(centres[:, None] - xy[None], axis=2), axis=1)
+            return centres, np.array([keys[k].size / 2 for k in nearest])
+    return np.full((size[0] * size[1], 2), np.nan), None
 
 
 def chessboard_orders(cols: int, rows: int) -> list[np.ndarray]:
