@@ -5,6 +5,7 @@ overlays, and the plan's prediction beside the result."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from dataclasses import replace
@@ -261,8 +262,66 @@ def test_a_report_that_fails_midway_leaves_the_previous_one_whole(tmp_path, monk
     assert after == before and sorted(p.name for p in folder.iterdir()) == ["figures", "index.html", "notes.txt"]
     monkeypatch.undo()
     assert run_cli("report", session, "--out", folder, "--pixel-noise", "0.5")[0] == 0
-    assert (folder / "notes.txt").read_text() == "mine" and (folder / "figures" / "scene.png").is_file()
+    assert (folder / "notes.txt").read_text() == "mine" and len(list((folder / "figures").glob("scene.*.png"))) == 1
     assert sorted(p.name for p in folder.iterdir()) == ["figures", "index.html", "notes.txt"]
+
+
+def test_a_report_killed_at_any_moment_leaves_a_page_with_pictures_of_its_own_run(tmp_path, monkeypatch):
+    """The new pictures are written under new names before the new page; the old ones go after it. Stopped
+    after each picture (an interrupt), the page on disk is the old one with every picture it shows, and the
+    new pictures are gone; those a hard kill would leave (unreferenced) go with the next run."""
+    session = tmp_path / "rich.yaml"
+    assert run_cli("simulate", "--scene", "rich", "--image-noise", "0.3", "--out", session)[0] == 0
+    folder = tmp_path / "page"
+    assert run_cli("report", session, "--out", folder, "--pixel-noise", "0.3")[0] == 0
+    before = {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    from selfcal import calibrate
+    from selfcal.io.session_file import load_session
+    from selfcal.report import figures as plots, write_report
+
+    loaded = load_session(session)
+    calibration = calibrate(loaded, pixel_noise_px=0.5)
+
+    def run_report():
+        write_report(loaded, calibration, folder)
+
+    class Killed(BaseException):  # as a kill: no handler of the program's runs, only the cleanup of its own files
+        pass
+
+    for after_pictures in range(1, 5):
+        drawn = []
+
+        def save_then_die(figure, path, *, real=plots._save):
+            real(figure, path)
+            drawn.append(path)
+            if len(drawn) == after_pictures:
+                raise Killed
+
+        monkeypatch.setattr(plots, "_save", save_then_die)
+        with pytest.raises(Killed):
+            run_report()
+        assert all(path.exists() is False for path in drawn)  # its own files went with it
+        page = (folder / "index.html").read_text()
+        shown = re.findall(r'src="([^"]+)"', page)
+        assert shown and all((folder / src).is_file() for src in shown)
+        assert {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+    monkeypatch.undo()
+    import os
+
+    def die_at_the_page(source, target, *, real=os.replace):  # the last step: the page renamed into place
+        if Path(target).name == "index.html":
+            raise Killed
+        real(source, target)
+
+    monkeypatch.setattr(os, "replace", die_at_the_page)
+    with pytest.raises(Killed):
+        run_report()
+    assert {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+    monkeypatch.undo()
+    (folder / "figures" / "scene.0123456789.png").write_bytes(b"left by a killed run")
+    assert run_cli("report", session, "--out", folder, "--pixel-noise", "0.3")[0] == 0
+    assert not (folder / "figures" / "scene.0123456789.png").exists()
+    assert len(list((folder / "figures").iterdir())) == len(before) - 1  # the same pictures, the page aside
 
 
 def test_long_names_and_a_point_far_outside_the_image_keep_every_overlay(rendered_report, tmp_path):

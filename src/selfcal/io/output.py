@@ -2,8 +2,10 @@
 
 A file is written to a temporary file in its target folder and renamed over the target (``os.replace``, atomic on
 POSIX and Windows within one file system), so a full disk, a kill or an error mid-way leaves the previous file as
-it was and no partial file that reads as valid. A folder of outputs (a report: its page, figures and overlays) is
-built beside the target and its entries swapped in when it is complete, the page last. An output that is one of the command's inputs is refused before
+it was and no partial file that reads as valid. A page with its files (a report: its figures and overlays) writes
+its files under new names first and the page last, so the page on disk always shows its own run's files
+(:func:`page_and_files`); a folder that replaces another (extract's images) is built beside it and swapped in
+when complete (:func:`swap_in`). An output that is one of the command's inputs is refused before
 anything is read or written, and a path that cannot be written is an :class:`~selfcal.errors.InputError` naming it.
 """
 
@@ -12,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -86,22 +89,38 @@ def swap_in(new: Path, target: Path) -> None:
 
 
 @contextmanager
-def building(folder: str | Path, entries: tuple[str, ...]) -> Iterator[Path]:
-    """Build the ``entries`` (files or folders, the last one the one that refers to the others, e.g. a page) of
-    ``folder`` in a staging folder beside it, yielded; when the block ends without error each entry replaces the
-    old one (a folder is renamed over, the last entry with ``os.replace``), and only then is the old one removed.
-    Anything else in ``folder`` is left alone; on an error the staging folder goes and ``folder`` is untouched."""
+def page_and_files(folder: str | Path, subfolders: tuple[str, ...]) -> Iterator[str]:
+    """Publish a page and its files in ``folder`` so that the page on disk always shows files of its own run.
+
+    Yields a tag, new for this run: the block writes its files into ``folder/<subfolder>/`` under names that hold
+    the tag (no page refers to them yet) and its page last, with :func:`write_text` (one atomic rename). When the
+    block ends without error the files of earlier runs (names without the tag) go, and subfolders left empty;
+    on an error this run's files go and the previous page and files stand as they were. A kill at any moment
+    leaves at most unreferenced files, which the next run removes. Anything else in ``folder`` is left alone.
+    """
     folder = Path(folder)
+    tag = uuid.uuid4().hex[:10]
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=folder, prefix=".building-"))
+        for name in subfolders:
+            (folder / name).mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise InputError(f"{folder}: cannot write the folder ({error.strerror or error})") from None
+
+    def remove(condition) -> None:
+        for name in subfolders:
+            sub = folder / name
+            for entry in sub.iterdir():
+                if condition(tag in entry.name):
+                    shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+            if not any(sub.iterdir()):
+                sub.rmdir()
+
     try:
-        yield staging
-        for name in entries:
-            swap_in(staging / name, folder / name)
+        yield tag
     except OSError as error:
+        remove(lambda ours: ours)
         raise InputError(f"{folder}: cannot write the folder ({error.strerror or error})") from None
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    except BaseException:
+        remove(lambda ours: ours)
+        raise
+    remove(lambda ours: not ours)

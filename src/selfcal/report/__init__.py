@@ -11,7 +11,7 @@ from pathlib import Path
 from selfcal.report.observations import observations_of
 from selfcal.result import Calibration
 from selfcal.session import Session
-from selfcal.io.output import building
+from selfcal.io.output import page_and_files, write_text
 
 
 def write_report(session: Session, calibration: Calibration, folder: str | Path, *, session_dir: Path | None = None,
@@ -34,19 +34,21 @@ def write_report(session: Session, calibration: Calibration, folder: str | Path,
     pathlib.Path
         The page.
     """
-    target = Path(folder)
-    with building(target, ("figures", "overlays", "index.html")) as folder:
-        page = _build(session, calibration, folder, session_dir, plan)
-    return target / page.name
+    folder = Path(folder)
+    with page_and_files(folder, ("figures", "overlays")) as tag:
+        return _build(session, calibration, folder, tag, session_dir, plan)
 
 
-def _build(session: Session, calibration: Calibration, folder: Path, session_dir: Path | None,
+def _build(session: Session, calibration: Calibration, folder: Path, tag: str, session_dir: Path | None,
            plan: dict | None) -> Path:
-    """The report's entries, written into ``folder``."""
+    """The report's page and pictures, written into ``folder``, the pictures' names holding ``tag``
+    (:func:`~selfcal.io.output.page_and_files`)."""
     from selfcal.report import figures as plots
     from selfcal.report.page import render_page
 
-    (folder / "figures").mkdir(parents=True, exist_ok=True)
+    def figure(name: str) -> Path:
+        return folder / "figures" / f"{name}.{tag}.png"
+
     if session_dir is None:
         session_dir = Path(session.source).parent if session.source else Path(".")
     observations = observations_of(session, calibration)
@@ -55,11 +57,11 @@ def _build(session: Session, calibration: Calibration, folder: Path, session_dir
     with plots.plain_text():  # station and point names are drawn as the text they are
         if calibration.residuals is not None:
             drawn["stations"] = plots.residual_bars(calibration.residuals.per_station, "RMS residual by station",
-                                                    expected, folder / "figures" / "stations.png")
+                                                    expected, figure("stations"))
             drawn["points"] = plots.residual_bars(calibration.residuals.per_point, "RMS residual by point", expected,
-                                                  folder / "figures" / "points.png")
-        drawn["scatter"] = plots.residual_scatter(observations, folder / "figures" / "residuals.png")
-        drawn["scene"] = plots.scene_sketch(session, calibration, folder / "figures" / "scene.png")
+                                                  figure("points"))
+        drawn["scatter"] = plots.residual_scatter(observations, figure("residuals"))
+        drawn["scene"] = plots.scene_sketch(session, calibration, figure("scene"))
     figures = {key: path.relative_to(folder).as_posix() for key, path in drawn.items()}
     overlays, scale, note = {}, 1.0, ""
     if any(station.image for station in session.stations):
@@ -69,11 +71,9 @@ def _build(session: Session, calibration: Calibration, folder: Path, session_dir
             note = "The session names images, but OpenCV is not installed to draw on them (pip install 'selfcal[vision]')."
         else:
             scale = drawing.arrow_scale(observations)
-            written = drawing.write_overlays(session, observations, Path(session_dir), folder / "overlays", scale)
+            written = drawing.write_overlays(session, observations, Path(session_dir), folder / "overlays", scale, tag)
             overlays = {name: f"overlays/{file}" for name, file in written.items()}
             if not written:
                 note = f"The session names images, but none could be read from {session_dir}."
-    page = folder / "index.html"
-    page.write_text(render_page(session, calibration, observations, figures, overlays, scale, plan=plan,
-                                overlay_note=note), encoding="utf-8")
-    return page
+    return write_text(folder / "index.html", render_page(session, calibration, observations, figures, overlays, scale,
+                                                         plan=plan, overlay_note=note))

@@ -26,9 +26,10 @@ def arrow_scale(observations: Observations) -> float:
 
 
 def write_overlays(session: Session, observations: Observations, session_dir: Path, folder: Path,
-                   scale: float) -> dict[str, str]:
+                   scale: float, tag: str = "") -> dict[str, str]:
     """One JPEG per station whose image can be read, into ``folder``, residuals drawn ``scale`` times
-    (:func:`arrow_scale`); returns ``{station: file name}`` and leaves out stations without a readable image."""
+    (:func:`arrow_scale`), each name ending in ``tag``; returns ``{station: file name}`` and leaves out stations
+    without a readable image."""
     folder.mkdir(parents=True, exist_ok=True)
     written = {}
     for s, station in enumerate(session.stations):
@@ -57,7 +58,8 @@ def write_overlays(session: Session, observations: Observations, session_dir: Pa
             cv2.putText(image, session.point_names[observations.point[m]], (u + 9 * thick, v - 9 * thick),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.45 * thick, colour, thick, cv2.LINE_AA)
         # a file name of letters, digits and _, bounded (a file system allows 255 bytes)
-        name = f"{len(written):03d}-{''.join(c if c.isascii() and c.isalnum() else '_' for c in station.name)[:64]}.jpg"
+        stem = "".join(c if c.isascii() and c.isalnum() else "_" for c in station.name)[:64]
+        name = f"{len(written):03d}-{stem}{'.' + tag if tag else ''}.jpg"
         if not cv2.imwrite(str(folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 85]):
             raise OSError(errno.EIO, "OpenCV could not write the overlay", str(folder / name))
         written[station.name] = name
