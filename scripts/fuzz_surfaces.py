@@ -89,7 +89,7 @@ from selfcal.io.result_file import load_result
 
 SURFACES = ("export", "report", "prior", "plan", "paths", "names", "images", "bags")
 #: Time budgets (seconds) of the slow surfaces; the others run all their cases.
-DEFAULT_SECONDS = {"report": 600, "images": 600, "bags": 600, "plan": 900, "paths": 900}
+DEFAULT_SECONDS = {"report": 600, "images": 600, "bags": 600, "plan": 900, "paths": 1200}
 #: The export formats, with pose conventions of every kind.
 EXPORT_FORMATS = [*FORMATS, "pose:kuka_abc", "pose:ur_rotvec", "pose:xyz_quat_xyzw", "pose:matrix",
                   "pose:xyz_euler_ZYX"]
@@ -734,8 +734,8 @@ def structured_file_problems(path: Path, what: str) -> list[Problem]:
         data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
     except Exception as error:  # noqa: BLE001
         return [Problem("unparsable-output", f"{what}: {type(error).__name__}", f"{error}"[:300])]
-    bad = list(_finite_numbers(data))
-    if bad or re.search(r"(?im)^[^#]*:\s*[-+]?\.(nan|inf)\b|\bNaN\b|\bInfinity\b", text):
+    bad = list(_finite_numbers(data))  # YAML's .nan and .inf, JSON's NaN and Infinity, parse as such
+    if bad:
         where = _path_text(tuple(k for k in bad[0] if not isinstance(k, int))[:3]) if bad else "?"
         return [Problem("nan-in-output", f"{what}: NaN/inf written at {where}",
                         f"at {[_path_text(p) for p in bad[:3]]}")]
@@ -1351,7 +1351,7 @@ def plan_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
 
     def build(ops):
         steps = [Step(["plan", *arguments, "--out", "p.yaml", "--csv", "p.csv"],
-                      named=tuple(a for a in arguments if a.startswith("--")) + ("--out",),
+                      named=(*PLAN_OPTIONS, *PLAN_NUMBERS, *PLAN_CHOICES, "--out", "--csv"),
                       check=lambda o: (structured_file_problems(Path("p.yaml"), "plan --out")
                                        + csv_problems(Path("p.csv"), "plan --csv")) if o.code in (0, 1) else [],
                       then=lambda o: o.code in (0, 1))]
@@ -1383,7 +1383,7 @@ def hostile_paths(rng: np.random.Generator, input_name: str | None) -> tuple[str
 
     choices = [("d", make_dir), ("d/", make_dir), ("f/x.yaml", make_file), ("f/", make_file), ("f", make_file),
                ("/proc/x", nothing), ("/proc/x/y.yaml", nothing), ("", nothing), (" ", nothing), ("-", nothing),
-               (".", nothing), ("a" * 300 + ".yaml", nothing), ("d/" * 2100 + "x.yaml", nothing),
+               (".", nothing), ("a" * 300 + ".yaml", nothing), (("d" * 200 + "/") * 21 + "x.yaml", nothing),
                ("new\nline.yaml", nothing), ("tab\t.yaml", nothing), ("q'\"uote.yaml", nothing),
                ("$(touch pwned).yaml", nothing), ("<script>.yaml", nothing), ("é日本.yaml", nothing),
 ("\udcff.yaml", nothing), ("dangling", make_links),
@@ -1496,6 +1496,10 @@ def names_case(bases: Bases, rng: np.random.Generator, number: int, report_budge
     ops = session_name_ops(rng, session, int(rng.integers(1, 4)))
     file_name = (hostile_name(rng).replace("/", "_").replace("\x00", "_")[:200] or "x") + ".yaml" \
         if rng.random() < 0.4 else "session.yaml"
+    try:
+        os.fsencode(file_name)
+    except UnicodeError:  # a lone surrogate no file system takes
+        file_name = "surrogate.yaml"
     report = variant >= 0.85 and report_budget()
 
     def build(ops):
@@ -1904,8 +1908,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="run this surface (may be given more than once; default all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every generator (default 0)")
     parser.add_argument("--max-seconds", type=float, default=None,
-                        help="time budget of every surface [default: 600 for report, images and bags, 900 for "
-                             "plan and paths, none for the others]")
+                        help="time budget of every surface [default: 600 s for report, images and bags, 900 s "
+                             "for plan, 1200 s for paths, none for the others]")
     parser.add_argument("--timeout", type=float, default=120.0, help="longest a command may run (default 120 s)")
     parser.add_argument("--work", type=Path, default=None, help="working folder [default: a new temporary one]")
     parser.add_argument("--artifacts", type=Path, default=None,
