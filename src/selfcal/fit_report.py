@@ -222,6 +222,11 @@ class Choice:
     chosen: int
 
 
+#: How :class:`Choice` chooses, in the words the reports print.
+CHOICE_RULE = ("of those within one standard error of the best, the fewest lens coefficients, then the noise the data "
+               "determine, else the best prediction")
+
+
 @dataclass(frozen=True)
 class FitReport:
     """Facts about a refinement (method ``refined``).
@@ -289,11 +294,25 @@ class FitReport:
         """One line for each setting chosen from the data, saying what was chosen and why."""
         lines = []
         if self.choice is not None:
-            chosen = self.choice.candidates[self.choice.chosen]
             tried = "; ".join(f"{c.describe()} {c.rms_px:.3g} +- {c.rms_px_std:.2g} px" for c in self.choice.candidates)
-            lines.append(f"settings chosen by held-out prediction (cross-validation by station): {chosen.describe()}: of "
-                         "those within one standard error of the best, the fewest lens coefficients, then the noise "
-                         f"the data determine, else the best prediction ({tried})")
+            lines.append(f"{self._choice_headline()}: {CHOICE_RULE} ({tried})")
+        return (*lines, *self._screening_lines())
+
+    def automatic_settings_table(self) -> tuple[str, ...]:
+        """:meth:`automatic_settings` for a terminal: the choice's candidates one a line."""
+        if self.choice is None:
+            return self._screening_lines()
+        rows = [f"    {c.rms_px:>6.3g} +- {c.rms_px_std:<6.2g} {c.describe()}{'  (chosen)' if i == self.choice.chosen else ''}"
+                for i, c in enumerate(self.choice.candidates)]
+        return (self._choice_headline(), f"  ({CHOICE_RULE})", "    held-out px     candidate", *rows,
+                *self._screening_lines())
+
+    def _choice_headline(self) -> str:
+        chosen = self.choice.candidates[self.choice.chosen]
+        return f"settings chosen by held-out prediction (cross-validation by station): {chosen.describe()}"
+
+    def _screening_lines(self) -> tuple[str, ...]:
+        lines = []
         if self.lens is not None:
             scores = ", ".join(f"{model} {score:.6g}" for model, score in self.lens.scores.items())
             undetermined = (f"; not determined by the data: {', '.join(map(str, self.lens.undetermined))}"

@@ -93,7 +93,7 @@ class RobotNoise:
         return mm_to_length(self.position_mm, length_unit), float(np.radians(self.rotation_deg))
 
     def __str__(self) -> str:
-        return f"{self.position_mm:g} mm, {self.rotation_deg:g} deg"
+        return f"{self.position_mm:.3g} mm, {self.rotation_deg:.3g} deg"
 
 
 @dataclass(frozen=True)

@@ -33,16 +33,16 @@ def paper_with_translations(camera_directions, scale=40.0):
 def test_translation_along_a_camera_axis_is_reported_not_refused():
     world = paper_with_translations([[0, 0, 1], [1, 2, 1], [-2, 1, 2]])
     calibration = calibrate(world.to_session(), "linear", pixel_noise_px=0.5)
-    warning = next(w for w in calibration.warnings if "t1" in w.message and "axis" in w.message)
+    warning = next(w for w in calibration.warnings if "t1" in w.message and "axes" in w.message)
     assert warning.kind == WarningKind.PLAN
-    assert "camera's z axis" in warning.message and "predicted (Cramér-Rao, 0.5 px): fu +-" in warning.message
+    assert "t1 along z (within " in warning.message and "predicted (Cramér-Rao, 0.5 px): fu +-" in warning.message
     assert abs(calibration.intrinsics.fu - 800) < 1e-8  # and it is not degenerate
 
 
 def test_two_translations_parallel_to_a_camera_plane():
     world = paper_with_translations([[1, 2, 0], [2, -1, 0.02], [-2, 1, 2]])
     calibration = calibrate(world.to_session(), "sun2017", pixel_noise_px=0.5)
-    assert any("t1, t2 are parallel to the camera's xy plane" in w.message for w in calibration.warnings)
+    assert any("t1, t2 parallel to xy" in w.message for w in calibration.warnings)
     assert abs(calibration.intrinsics.u0 - 400) < 1e-8
 
 

@@ -70,4 +70,9 @@ def test_the_json_and_the_text_name_each_automatic_setting(tmp_path):
     assert settings[1].startswith("lens models screened by an information criterion")
     assert settings[2].startswith("noise estimated from the data") and "flange position mm" in settings[2]
     code, text, _ = run_cli("solve", tmp_path / "s.json")
-    assert all(line in text for line in settings)
+    assert all(line in text for line in settings[1:])
+    headline, rule = settings[0].split(": of those", 1)
+    assert headline in text and "of those" + rule.split(" (")[0] in text
+    candidates = json.loads(run_cli("solve", tmp_path / "s.json", "--json")[1])["fit"]["choice"]["candidates"]
+    rows = [line for line in text.splitlines() if " +- " in line and " with " in line and "px" not in line]
+    assert len(rows) == len(candidates) and sum("(chosen)" in row for row in rows) == 1, rows

@@ -47,7 +47,7 @@ def format_calibration(calibration: Calibration, *, session: str) -> str:
         lines.append(f"  {name:<6}{value:14.4f}{_se(std, name)}")
     fit = calibration.fit
     if fit is not None:
-        lines += fit.automatic_settings()
+        lines += fit.automatic_settings_table()
     if any(calibration.distortion.as_dict().values()):
         lines.append("distortion (OpenCV k1, k2, p1, p2)")
         for name, value in calibration.distortion.as_dict().items():

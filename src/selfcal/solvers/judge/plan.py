@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.errors import DegenerateError
 from selfcal.geometry import rotation_angle_deg
 from selfcal.motions import Motion, MotionKind, MotionPlan, Tolerances
-from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind
+from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind, listed
 from selfcal.session import Session
 from selfcal.solvers.engine.uncertainty import cramer_rao_bound
 from selfcal.units import length_to_mm
@@ -208,19 +208,22 @@ def plan_findings(session: Session, plan: MotionPlan, calibration: Calibration, 
     translations, rotating = plan.translations, plan.rotating
     R_camera_flange = calibration.T_mount_camera[:3, :3].T
     in_camera = {m.name: R_camera_flange @ (m.b / np.linalg.norm(m.b)) for m in translations}
+    # the cases the paper calls degenerate, in one finding: along a camera axis, parallel to a camera plane
+    along = {axis: [] for axis in "xyz"}
     for name, d in in_camera.items():
         axis = int(np.argmax(np.abs(d)))
         off = float(np.degrees(np.arccos(np.clip(abs(d[axis]), 0, 1))))
         if off < CAMERA_AXIS_LIMIT_DEG:
-            findings.append(f"translation {name} is {off:.1f} deg from the camera's {'xyz'[axis]} axis "
-                            "(a case the paper calls degenerate; measured, it is not)")
+            along["xyz"[axis]].append((name, off))
+    cases = [f"{listed([n for n, _ in near])} along {axis} (within {max(o for _, o in near):.1f} deg)"
+             for axis, near in along.items() if near]
     for axis in range(3):
-        normal = np.eye(3)[axis]
-        near = [n for n, d in in_camera.items() if _angle_to_plane_deg(d, normal) < CAMERA_AXIS_LIMIT_DEG]
+        near = [n for n, d in in_camera.items() if _angle_to_plane_deg(d, np.eye(3)[axis]) < CAMERA_AXIS_LIMIT_DEG]
         if len(near) >= 2:
-            plane = "xyz".replace("xyz"[axis], "")
-            findings.append(f"translations {', '.join(near)} are parallel to the camera's {plane} plane "
-                            "(a case the paper calls degenerate; measured, it is not)")
+            cases.append(f"{listed(near)} parallel to {'xyz'.replace('xyz'[axis], '')}")
+    if cases:
+        findings.append("translations along the camera's axes or parallel to its planes, which the paper calls "
+                        f"degenerate (measured, they are not): {'; '.join(cases)}")
     if len(translations) >= 3:
         _, spread = _line_and_plane_spread_deg(translations)
         if COPLANAR_LIMIT_DEG <= spread < NEAR_DEGENERATE_DEG:
