@@ -228,6 +228,11 @@ class Session:
                        "pixel position; use NaN for a point that is not seen")
         if length_unit not in LENGTH_UNITS_IN_MM:
             raise fail(f"length_unit is {length_unit!r}; use one of {', '.join(LENGTH_UNITS_IN_MM)}")
+        reach_m = np.abs(T_base_flange[:, :3, 3]).max(axis=1) * LENGTH_UNITS_IN_MM[length_unit] / 1000.0
+        if (reach_m > MAX_REACH_M).any():
+            station = int(np.argmax(reach_m > MAX_REACH_M))
+            raise fail(f"station {names[station]!r}: the flange is {reach_m[station]:.3g} m from the base, beyond "
+                       f"any robot (at most {MAX_REACH_M:g} m here); check the poses' values and their length unit")
         size = tuple(image_size) if isinstance(image_size, (list, tuple)) else ()
         if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
                                      and 0 < v <= MAX_PIXELS for v in size):
@@ -278,6 +283,11 @@ def _check_names(names: list[str], fail) -> None:
         if name in seen:
             raise fail(f"station {name!r}: the name is used by two stations; station names must be unique")
         seen.add(name)
+
+
+#: A flange farther than this from the base (metres) is a mistake in the poses (a gantry spans tens of metres;
+#: millimetres read as metres put a robot's reach at a few kilometres, which the solvers name themselves).
+MAX_REACH_M = 1e5
 
 
 def _check_rigid(T: np.ndarray, names: list[str], fail) -> None:

@@ -41,6 +41,8 @@ CASES = {
                                   "a number of thousands of digits"),
     "an image of 1e30 pixels": (session_text().replace("[1000, 1000]", "[1000000000000000000000000000000, 1000]"),
                                 "image_size must be [width, height] in whole pixels (at most 1e+07)"),
+    "a flange 1e308 mm away": (session_text(pose="[1e308, 0, 800, 0, 0.7071068, 0.7071068, 0]"),
+                               "station 's0': the flange is 1e+305 m from the base, beyond any robot"),
     "nested 100 000 deep": ("format: " + "[" * 100000 + "]" * 100000 + "\n", "nest"),
 }
 
