@@ -7,7 +7,8 @@ on. For each data set the stations are dealt into ``--splits`` test sets (statio
 splits``); each calibrates on the other stations with every setting, locates the test points (board corners,
 whatever the calibration was made from) from those stations with the calibration alone, by triangulation, and
 predicts them at the test stations from the recorded poses. The table gives the RMS over every test station (px,
-one coordinate) and its ratio to OpenCV's board pipeline (``calibrateCamera`` with k3 fixed at 0, then
+one coordinate), its ratio to the best fixed setting with a 90 % interval (the bootstrap over the test stations),
+and its ratio to OpenCV's board pipeline (``calibrateCamera`` with k3 fixed at 0, then
 ``calibrateHandEye``, Park) on the same stations, and, for the defaults, what the choice by cross-validation picked;
 then the defaults on every station, with their own cross-validation's error for every candidate.
 
@@ -42,6 +43,9 @@ from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.vision.boards import BoardSpec, detect_in_files, parse_board
 from selfcal.vision.extract import extract
 
+#: Bootstrap draws of the test stations for the intervals of the ratios.
+BOOTSTRAP_DRAWS = 4000
+
 #: The settings compared: the defaults and every fixed lens model with exact poses and a stated robot noise.
 SETTINGS = {"defaults": {}, **{f"{lens}, {robot}": {"distortion": lens, "robot_noise": None if robot == "exact" else
                                                    (0.5, 0.05)}
@@ -49,13 +53,27 @@ SETTINGS = {"defaults": {}, **{f"{lens}, {robot}": {"distortion": lens, "robot_n
 
 
 def held_out_error(K, distortion, T_mount_camera, poses, points_px, train, test) -> np.ndarray:
-    """Residuals ``(H,)`` squared per coordinate of the test points predicted at the test stations; ``poses`` are
-    ``T_scene_mount`` (``T_base_flange`` eye-in-hand, ``T_flange_base`` eye-to-hand)."""
+    """``(T, 2)`` the sum of the squared residuals (per coordinate) of the test points predicted at each test
+    station, and their count; ``poses`` are ``T_scene_mount`` (``T_base_flange`` eye-in-hand, ``T_flange_base``
+    eye-to-hand)."""
     located = triangulate_points(K, distortion, poses[train] @ T_mount_camera, points_px[train])
     predicted = project(K, distortion, invert_transform(poses[test] @ T_mount_camera), np.nan_to_num(located))
     error = (predicted - points_px[test])[:, np.all(np.isfinite(located), axis=1)]
-    error = error[np.all(np.isfinite(error), axis=2)]
-    return np.sum(error ** 2, axis=1) / 2
+    squared = np.sum(error ** 2, axis=2) / 2  # (T, P), NaN where a test point is not seen
+    return np.column_stack([np.nansum(squared, axis=1), np.isfinite(squared).sum(axis=1)])
+
+
+def ratio_interval(numerator: np.ndarray, denominator: np.ndarray, rng: np.random.Generator,
+                   draws: int = BOOTSTRAP_DRAWS) -> tuple[float, float]:
+    """The 90 % interval of the ratio of two held-out RMS errors (per-station sums and counts ``(T, 2)`` each, the
+    same test stations) by the bootstrap over the test stations."""
+    pick = rng.integers(len(numerator), size=(draws, len(numerator)))
+
+    def rms(parts):
+        return np.sqrt(parts[pick, 0].sum(axis=1) / np.maximum(parts[pick, 1].sum(axis=1), 1))
+
+    ratios = rms(numerator) / rms(denominator)
+    return float(np.quantile(ratios, 0.05)), float(np.quantile(ratios, 0.95))
 
 
 def evaluate(name: str, session: Session, test_points: np.ndarray, corners: np.ndarray, board: BoardSpec,
@@ -86,15 +104,20 @@ def evaluate(name: str, session: Session, test_points: np.ndarray, corners: np.n
         squares["OpenCV board pipeline"].append(held_out_error(
             board_result.K, board_result.distortion[:4], board_result.T_flange_camera["park"], poses, test_points,
             train, test))
-    rms = {key: float(np.sqrt(np.mean(np.concatenate(v)))) for key, v in squares.items() if v}
+    parts = {key: np.concatenate(v) for key, v in squares.items() if len(v) == splits}  # (test stations, 2)
+    rms = {key: float(np.sqrt(p[:, 0].sum() / p[:, 1].sum())) for key, p in parts.items()}
     opencv = rms["OpenCV board pipeline"]
-    best = min(value for key, value in rms.items() if key not in ("defaults", "OpenCV board pipeline"))
+    best_key = min((key for key in rms if key not in ("defaults", "OpenCV board pipeline")), key=rms.get)
+    best = rms[best_key]
+    rng = np.random.default_rng(0)
     print(f"\n### {name}: {S} stations, {session.n_points} calibration points, {test_points.shape[1]} test points, "
           f"{splits} test sets\n")
-    print("| setting | held-out RMS (px) | over OpenCV's | over the best fixed setting |")
+    print("| setting | held-out RMS (px) | over OpenCV's | over the best fixed setting (90 % interval) |")
     print("|---|---|---|---|")
     for key, value in rms.items():
-        print(f"| {key} | {value:.3g} | {value / opencv:.2f} | {value / best:.2f} |")
+        low, high = ratio_interval(parts[key], parts[best_key], rng)
+        interval = "" if key == best_key else f" ({low:.2f}-{high:.2f})"
+        print(f"| {key} | {value:.3g} | {value / opencv:.2f} | {value / best:.2f}{interval} |")
     print(f"\nThe defaults chose: {', '.join(f'{k} ({n} of {splits})' for k, n in chosen.items()) or '-'}.")
     whole = calibrate(session).fit.choice
     if whole is not None:
