@@ -52,7 +52,6 @@ import ast
 import copy
 import csv
 import dataclasses
-import hashlib
 import importlib
 import io
 import json
@@ -248,6 +247,8 @@ def perturbed(value, rng: np.random.Generator):
         return not value
     if isinstance(value, (int, float)):
         choice = rng.random()
+        if choice < 0.15:  # valid, but awkward to print: 1e-05 has no dot, which YAML 1.1 needs in a float
+            return float(rng.choice([1e-05, -2e-07, 1e-4, 1e16, 3e-300, 5e+20])) * (1 if value >= 0 else -1)
         if choice < 0.3:
             return value * float(rng.choice([1e300, -1, 1e-300, 1e6, 1 + 1e-9, 0]))
         if choice < 0.5:
@@ -715,11 +716,12 @@ def export_problems(format_name: str, text: str, base: ExportReading | None, ben
     if references and all(reading.structure != r.structure for r in references):
         problems.append(Problem("injected-structure", f"{format_name}: structure differs from the base's",
                                 text[:1200]))
-    elif base is not None and reading.structure == base.structure and reading.typed:
+    elif base is not None and reading.structure == base.structure and reading.typed and format_name != "opencv-yaml":
+        # (OpenCV, not PyYAML, reads opencv-yaml: its reader takes 1e-05 as the number it is)
         for path, value in reading.typed.items():
             expected = base.typed.get(path)
             if path in base.typed and _kind(value) != _kind(expected):
-                problems.append(Problem("type-drift", f"{format_name}: {_path_text(path)} {_kind(expected)} -> "
+                problems.append(Problem("type-drift", f"{format_name}: a {_kind(expected)} PyYAML reads as "
                                         f"{_kind(value)}", f"{_path_text(path)}: {value!r} (the base: {expected!r})"))
                 break
     return problems
@@ -993,8 +995,18 @@ class Harness:
             if seconds is not None and time.perf_counter() - start > seconds:
                 stats.stopped_by_time = True
                 break
-            case = generate(rng, number)
-            self.run_case(name, case, stats)
+            try:
+                case = generate(rng, number)
+                self.run_case(name, case, stats)
+            except Exception as error:  # noqa: BLE001 - a bug of this harness is reported, and the run goes on
+                frames = traceback.extract_tb(error.__traceback__)
+                key = (name, "harness-error", f"{type(error).__name__} @ {_frame_text(frames[-1])}")
+                if key not in self.failures:
+                    print(f"  [{name}] harness error {key[2]}: {error}", file=sys.stderr, flush=True)
+                    self.failures[key] = Failure(name, "harness-error", key[2], repr(error)[:300],
+                                                 [_frame_text(f) for f in frames[-3:]], "", {}, [])
+                else:
+                    self.failures[key].count += 1
             stats.cases += 1
             if time.perf_counter() - last > 30:
                 last = time.perf_counter()
@@ -1134,12 +1146,38 @@ def _export_options(arguments: list[str]) -> ExportOptions | None:
 # --------------------------------------------------------------------------------------------- surfaces
 
 
+#: Valid numbers that are awkward to print: without a dot (1e-05), which YAML 1.1 (PyYAML) then reads as text.
+AWKWARD_NUMBERS = [1e-05, -2e-07, 1e-12, 3e-300, 1e16, 5e+20, 0.1 + 0.2, 123456789.123456789]
+
+
+def awkward_number_ops(rng: np.random.Generator, data: dict) -> list[Op]:
+    """A number every export prints (an intrinsic, a distortion coefficient, the hand-eye translation) set to a
+    valid value that is awkward to print (the distortion model made k1k2p1p2 so that all four are written)."""
+    mount = "T_base_camera" if data.get("setup") == "eye-to-hand" else "T_flange_camera"
+    value = float(rng.choice(AWKWARD_NUMBERS))
+    pick = int(rng.integers(3))
+    if pick == 0:
+        key = str(rng.choice(["k1", "k2", "p1", "p2"]))
+
+        def apply(d, k=key, v=value):
+            if isinstance(d.get("distortion"), dict):
+                d["distortion"]["model"], d["distortion"][k] = "k1k2p1p2", v
+            return d
+        return [Op(f"distortion.model = 'k1k2p1p2', distortion.{key} = {value!r}", "data", apply)]
+    if pick == 1:
+        key = str(rng.choice(["fu", "fv", "u0", "v0"]))
+        value = abs(value) if value > 1e-3 else 800 + value
+        return [Op(f"intrinsics.{key} = {value!r}", "data", lambda d, k=key, v=value: _set(d, ("intrinsics", k), v))]
+    row = int(rng.integers(3))
+    return [Op(f"{mount}[{row}][3] = {value!r}", "data", lambda d, r=row, v=value: _set(d, (mount, r, 3), v))]
+
+
 def export_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
     """A mutated result file exported to a format, with or without options."""
     base = str(rng.choice(list(bases.results)))
     kind = "yaml" if rng.random() < 0.25 else "json"
     format_name = str(rng.choice(EXPORT_FORMATS))
-    ops = file_ops(rng, bases.results[base])
+    ops = awkward_number_ops(rng, bases.results[base]) if rng.random() < 0.1 else file_ops(rng, bases.results[base])
     extra = []
     if rng.random() < 0.5:
         extra.append("--force")
@@ -1262,7 +1300,9 @@ def prior_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
     if rng.random() < 0.03:
         intrinsics = prior_file  # a file where the numbers belong
     mount = prior_file
-    if rng.random() < 0.15:
+    if rng.random() < 0.05:  # a path that is no result file: a folder, an empty device, a name too long
+        mount = str(rng.choice([".", "/dev/null", "a" * 5000, "missing.json", prior_file + "/x", "~/prior.json"]))
+    elif rng.random() < 0.15:
         mount = str(rng.choice(["xyz_rotvec:", "matrix:", "kuka_abc:", "nope:", ""])) + \
             number_text(rng, [13.79, -13.1, -23.43, 0.728, -80.04, -2.332])
     priors = ["--prior-intrinsics", intrinsics, "--prior-mount", mount]
@@ -1272,7 +1312,7 @@ def prior_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
         args = ["validate", session_name, "--folds", "3", "--robot-noise", "none", "--distortion", "none", *priors]
     else:
         args = ["solve", session_name, "--json", *FAST_SOLVE, *priors]
-    named = names_of(prior_file) + ("--prior-intrinsics", "--prior-mount", session_name)
+    named = names_of(prior_file) + ("--prior-intrinsics", "--prior-mount", session_name, mount[:40], intrinsics[:40])
 
     def build(ops):
         _link(bases.path(session_name))
@@ -1736,7 +1776,7 @@ class BagWriter:
         return path
 
 
-def bag_tweak(rng: np.random.Generator, count: int) -> tuple[str, dict]:
+def bag_tweak(rng: np.random.Generator) -> tuple[str, dict]:
     """Damage to the messages of a bag: non-finite or broken transforms, frame ids, stamps, image fields."""
     tweak: dict = {}
     said = []
@@ -1819,7 +1859,7 @@ def bags_case(bases: Bases, writer_box: list, rng: np.random.Generator, number: 
         writer_box.append(BagWriter(bases))
     writer = writer_box[0]
     kind = str(rng.choice(["mcap", "sqlite3", "ros1"]))
-    said, tweak = bag_tweak(rng, 1) if rng.random() < 0.5 else ("clean messages", {})
+    said, tweak = bag_tweak(rng) if rng.random() < 0.5 else ("clean messages", {})
     damage = rng.random()
     file_damage = None
     if damage < 0.2:

@@ -1,13 +1,18 @@
-"""A chessboard's corner numbering made to follow the robot's motion, whatever the camera's roll.
+"""A board's corners checked against the robot's motion: a grid's numbering, whatever the camera's roll, and the
+pairing of images with poses.
 
-A chessboard's grid looks the same turned by 180 degrees (and by 90 when square), so a detector numbers it from
-either end (:func:`selfcal.vision.boards.chessboard_orders`). Two checks fix the numbering against the robot:
+A chessboard's grid (or a circle grid) looks the same turned by 180 degrees (and by 90 when square), so a detector
+numbers it from either end (:func:`selfcal.vision.boards.chessboard_orders`). Two checks fix the numbering against
+the robot:
 
 * by rotations (:func:`number_by_rotations`), for any motions: the board's orientation in each camera (from
-  OpenCV's board calibration; here alone the board's geometry is used) must turn with the recorded flange
-  rotations through one hand-eye rotation;
+  OpenCV's board calibration; here alone the board's geometry is used, :class:`BoardTurns`) must turn with the
+  recorded flange rotations through one hand-eye rotation;
 * by prediction (:func:`check_chessboard_numbering`): every image's corners against where a rough calibration
   of the reference and the pure translations (or of a prior) puts them.
+
+The same turns name the images whose board turns otherwise than their poses (:func:`pairing_notes`): images
+paired with the wrong poses.
 """
 
 from __future__ import annotations
