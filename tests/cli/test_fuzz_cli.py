@@ -121,6 +121,7 @@ def test_300_broken_inputs_give_no_internal_error(tmp_path):
 
 
 @pytest.mark.slow
-def test_10000_broken_inputs_give_no_internal_error(tmp_path):
-    codes = run_cases(tmp_path, 10_000, seed=2)
-    assert codes[2] > 3000 and codes[0] + codes[1] > 1000
+@pytest.mark.parametrize("quarter", range(4))  # four quarters, so that the test processes share them
+def test_10000_broken_inputs_give_no_internal_error(tmp_path, quarter):
+    codes = run_cases(tmp_path, 2_500, seed=2 + quarter)
+    assert codes[2] > 750 and codes[0] + codes[1] > 250
