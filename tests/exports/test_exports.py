@@ -488,3 +488,29 @@ def test_eye_to_hand_ros_exports_hang_the_camera_on_the_base(fixed_camera):
     np.testing.assert_allclose(T, T_metres(fixed_camera), atol=1e-10)
     assert "the transform below is its pose in the robot's base frame" in export(fixed_camera, "mrcal")
     assert "along the base frame's x y z" in export(fixed_camera, "ros-tf")
+
+
+@pytest.mark.parametrize("format_name", ["ros-tf", "ros-camera-info", "easy-handeye", "easy-handeye2", "kalibr",
+                                         "opencv-yaml"])
+def test_tiny_numbers_stay_numbers_in_every_yaml_reader(format_name):
+    """PyYAML (YAML 1.1) reads ``1e-05`` as a string: every exported number carries a decimal point."""
+    import yaml
+
+    from selfcal.exports import export
+    from selfcal.exports.common import ExportOptions
+
+    T = make_calibration().T_mount_camera.copy()
+    T[:3, 3] = [0.01, -3e-297, 87.0]  # mm: 1e-05 m and 3e-300 m
+    calibration = make_calibration(T_mount_camera=T, distortion=Distortion(DistortionModel.K1K2, k1=-0.21, k2=1e-12))
+    text = export(calibration, format_name, ExportOptions())
+    text = text.replace("%YAML:1.0", "").replace("!!opencv-matrix", "")  # OpenCV's own header and tag
+
+    def strings(value):
+        if isinstance(value, dict):
+            return [s for v in value.values() for s in strings(v)]
+        if isinstance(value, list):
+            return [s for v in value for s in strings(v)]
+        return [value] if isinstance(value, str) and value.strip().lstrip("+-").replace(".", "", 1).replace(
+            "e", "", 1).replace("-", "").replace("+", "").isdigit() else []
+
+    assert strings(yaml.safe_load(text)) == [], text

@@ -191,6 +191,14 @@ def comment_block(lines: list[str], prefix: str = "# ") -> str:
     return "".join(f"{prefix}{one_line(line)}\n" for line in lines)
 
 
+def number(value: float, digits: int = 12) -> str:
+    """A number with enough digits to round-trip a calibration, written so that every YAML reader takes it for a
+    number: an exponent gets a decimal point (``1.0e-05``; PyYAML's YAML 1.1 reads ``1e-05`` as a string)."""
+    text = f"{float(value):.{digits}g}"
+    mantissa, e, exponent = text.partition("e")
+    return f"{mantissa}{'' if '.' in mantissa else '.0'}e{exponent}" if e else text
+
+
 def numbers(values, digits: int = 12) -> str:
-    """Numbers as a comma-separated list in ``[...]``, with enough digits to round-trip a calibration."""
-    return "[" + ", ".join(f"{float(v):.{digits}g}" for v in values) + "]"
+    """Numbers as a comma-separated list in ``[...]`` (:func:`number`)."""
+    return "[" + ", ".join(number(v, digits) for v in values) + "]"

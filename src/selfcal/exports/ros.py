@@ -12,7 +12,7 @@ from html import escape
 
 import numpy as np
 
-from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, numbers, one_line,
+from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, number, numbers, one_line,
                                     quaternion_xyzw, require_image_size, rpy)
 from selfcal.result import Calibration
 from selfcal.session import Setup
@@ -24,26 +24,22 @@ def _pose(calibration: Calibration, options: ExportOptions) -> tuple[list[float]
     return T[:3, 3].tolist(), quaternion_xyzw(T)
 
 
-def _g(value: float) -> str:
-    return f"{value:.12g}"
-
-
 def _ros1_arguments(t: list[float], q: list[float], options: ExportOptions) -> list[str]:
     """tf2_ros' ROS 1 static_transform_publisher arguments: x y z qx qy qz qw parent child."""
-    return [*map(_g, [*t, *q]), options.parent_frame, options.child_frame]
+    return [*map(number, [*t, *q]), options.parent_frame, options.child_frame]
 
 
 def _ros2_arguments(t: list[float], q: list[float], options: ExportOptions) -> list[str]:
     """tf2_ros' ROS 2 static_transform_publisher arguments (--x ... --qw, --frame-id, --child-frame-id)."""
-    values = dict(zip(("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw"), map(_g, [*t, *q])))
+    values = dict(zip(("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw"), map(number, [*t, *q])))
     return ["--frame-id", options.parent_frame, "--child-frame-id", options.child_frame,
             *(item for pair in values.items() for item in pair)]
 
 
 def _transform_yaml(t: list[float], q: list[float]) -> str:
     """A geometry_msgs/Transform as YAML, at the top level: translation x y z, rotation x y z w."""
-    return ("transform:\n  translation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyz", t))
-            + "  rotation:\n" + "".join(f"    {a}: {_g(v)}\n" for a, v in zip("xyzw", q)))
+    return ("transform:\n  translation:\n" + "".join(f"    {a}: {number(v)}\n" for a, v in zip("xyz", t))
+            + "  rotation:\n" + "".join(f"    {a}: {number(v)}\n" for a, v in zip("xyzw", q)))
 
 
 def _xml_text(text: str) -> str:
@@ -91,7 +87,7 @@ def urdf(calibration: Calibration, options: ExportOptions) -> str:
                                               f"add <link name=\"{child}\"/> if the robot description has none"]
     return (_xml_comments(notes) + f'<joint name="{parent}_to_{child}" type="fixed">\n  <parent link="{parent}"/>\n'
             + f'  <child link="{child}"/>\n'
-            + f'  <origin xyz="{" ".join(map(_g, T[:3, 3]))}" rpy="{" ".join(map(_g, rpy(T)))}"/>\n</joint>\n')
+            + f'  <origin xyz="{" ".join(map(number, T[:3, 3]))}" rpy="{" ".join(map(number, rpy(T)))}"/>\n</joint>\n')
 
 
 def _fixed(calibration: Calibration) -> bool:
@@ -115,8 +111,8 @@ def easy_handeye(calibration: Calibration, options: ExportOptions) -> str:
     return (comment_block(describe(calibration, options))
             + f"parameters:\n  namespace: /selfcal_eye_on_{where}/\n  eye_on_hand: {str(not _fixed(calibration)).lower()}\n"
             + "".join(f"  {k}: '{v}'\n" for k, v in frames.items())
-            + "transformation:\n" + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("x", "y", "z"), t))
-            + "".join(f"  {k}: {_g(v)}\n" for k, v in zip(("qx", "qy", "qz", "qw"), q)))
+            + "transformation:\n" + "".join(f"  {k}: {number(v)}\n" for k, v in zip(("x", "y", "z"), t))
+            + "".join(f"  {k}: {number(v)}\n" for k, v in zip(("qx", "qy", "qz", "qw"), q)))
 
 
 def easy_handeye2(calibration: Calibration, options: ExportOptions) -> str:
@@ -153,7 +149,7 @@ def moveit1(calibration: Calibration, options: ExportOptions) -> str:
     t, q = T[:3, 3].tolist(), quaternion_xyzw(T)
     notes = describe(calibration, options) + [
         "The rpy below uses the extrinsic XYZ convention (as in a URDF), radians",
-        f'xyz="{" ".join(map(_g, t))}" rpy="{" ".join(map(_g, rpy(T)))}"']
+        f'xyz="{" ".join(map(number, t))}" rpy="{" ".join(map(number, rpy(T)))}"']
     node = options.child_frame.replace("/", "_") + "_broadcaster"  # a node name holds no /
     arguments = _xml_text(" ".join(_ros1_arguments(t, q, options))).replace('"', "&quot;")
     return ("<launch>\n" + _xml_comments(notes)
