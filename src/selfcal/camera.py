@@ -88,7 +88,10 @@ class Distortion:
         """From named coefficients (missing ones are 0); the model defaults to the one that names them all."""
         coefficients = dict(coefficients or {})
         if model is None:
-            model = next(m for m in DistortionModel if set(coefficients) <= set(m.names))
+            model = next((m for m in DistortionModel if set(coefficients) <= set(m.names)), None)
+            if model is None:
+                raise ValueError(f"distortion coefficients {sorted(map(str, coefficients))}: the coefficients are "
+                                 f"{', '.join(COEFFICIENT_NAMES)}")
         return cls(DistortionModel(model), **{n: float(coefficients.get(n, 0.0)) for n in COEFFICIENT_NAMES})
 
     @property

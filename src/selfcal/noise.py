@@ -41,6 +41,11 @@ class Loss(StrEnum):
         return parse_choice(cls, value, "loss")
 
 
+#: The largest robot noise one can state: far beyond any robot (poses that bad are a mistake, which the
+#: verdict names), yet small enough to weigh a pose by.
+MAX_ROBOT_NOISE_MM, MAX_ROBOT_NOISE_DEG = 1e6, 180.0
+
+
 @dataclass(frozen=True)
 class RobotNoise:
     """The noise of the recorded flange poses: the standard deviation of each position coordinate and of the
@@ -58,10 +63,12 @@ class RobotNoise:
 
     def __post_init__(self):
         values = (self.position_mm, self.rotation_deg)
-        if not all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and 0 < v < np.inf
-                   for v in values):
-            raise InputError(f"robot noise must be two positive, finite numbers (mm, deg), {AUTO} or none, got "
-                             f"{self.position_mm!r}, {self.rotation_deg!r}")
+        limits = (MAX_ROBOT_NOISE_MM, MAX_ROBOT_NOISE_DEG)
+        if not all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and 0 < v <= limit
+                   for v, limit in zip(values, limits)):
+            raise InputError(f"robot noise must be two positive numbers (mm, deg; at most {MAX_ROBOT_NOISE_MM:g} mm "
+                             f"and {MAX_ROBOT_NOISE_DEG:g} deg), {AUTO} or none, got {self.position_mm!r}, "
+                             f"{self.rotation_deg!r}")
         object.__setattr__(self, "position_mm", float(self.position_mm))
         object.__setattr__(self, "rotation_deg", float(self.rotation_deg))
 

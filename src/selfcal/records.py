@@ -115,7 +115,10 @@ def _read(kind, value, where: str):
             return float("nan")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise RecordError(where, f"a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise RecordError(where, f"a number a float can hold, got one of {len(str(value))} digits") from None
     if kind is str:
         if not isinstance(value, str):
             raise RecordError(where, f"a string, got {value!r}")

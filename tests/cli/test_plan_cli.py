@@ -183,6 +183,10 @@ def test_a_target_that_cannot_be_met_says_what_the_plan_reaches(tmp_path):
     (("--target-std", "rot=1"), "--target-std"),
     (("--protocol", "sun2017", "--stations", "8"), "six stations"),
     (("--margin", "400"), "keep every point at least 400 px inside the image"),
+    (("--max-translation", "1e308"), "--max-translation must be positive and at most 100000 m"),
+    (("--robot-noise", "1e308,1e308"), "must be two positive numbers (mm, deg; at most 1e+06 mm"),
+    (("--target-std", "rot=1e308deg"), "the standard error must be between"),
+    (("--target-std", "rot=0.5deg,rot=0.1deg"), "rot is given twice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, change, message):
     args = list(PAPER)
@@ -195,3 +199,23 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, change, message):
     code, out, err = run("plan", *args, "--out", tmp_path / "p.yaml")
     assert code == 2, (code, out, err)
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda plan: plan["kinds"].update({next(iter(plan["kinds"])): float("-inf")}), "is not a finite number"),
+    (lambda plan: plan["guesses"]["intrinsics"].update(fv=6 * 10 ** 400), "plan.guesses.intrinsics.fv is not a finite"),
+    (lambda plan: plan["guesses"]["intrinsics"].update(fu=0.0), "fu, fv, u0, v0 must be pixels of a camera"),
+    (lambda plan: plan["guesses"].update(distortion={"fu": 800}), "the coefficients are k1, k2, p1, p2"),
+    (lambda plan: plan["guesses"]["points_camera"][0].__setitem__(2, -500.0), "in front of the camera"),
+    (lambda plan: plan.update(deep=[[[[[[[[[[1]]]]]]]]]]), "nested deeper than a plan block"),
+])
+def test_a_damaged_plan_block_is_one_line_and_exit_2(plan_file, tmp_path, edit, message):
+    """A plan file's block is checked before anything reads or copies it (simulate --plan wrote NaN and copied
+    anything into its output; --check divided by a zero focal length)."""
+    data = yaml.safe_load(plan_file[0].read_text())
+    edit(data["plan"])
+    damaged = tmp_path / "plan.yaml"
+    damaged.write_text(yaml.safe_dump(data))
+    for command in (["plan", "--check", damaged], ["simulate", "--plan", damaged, "--out", tmp_path / "s.yaml"]):
+        code, _, err = run(*command)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, (command, err)

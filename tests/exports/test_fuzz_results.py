@@ -22,7 +22,7 @@ VALID = result_to_dict(make_calibration())
 REPLACEMENTS = st.sampled_from([None, "x", "", [], {}, [1, 2], [[1, 2], [3, 4]], True, -1, 0, 1e300, -1e300,
                                 [[0.0] * 4] * 4, [[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]], {"fu": "800"},
                                 {"length": "inch", "angle": "deg"}, [0, 0], [640, -480], ["a", "b"],
-                                [[[1]]], "nan", {"a": [1, {"b": None}]}])
+                                [[[1]]], "nan", {"a": [1, {"b": None}]}, 10 ** 400, [10 ** 400, 0]])
 
 
 def _paths(value, prefix=()):

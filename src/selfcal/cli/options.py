@@ -41,8 +41,8 @@ def parse_numbers(text: str, count: int | None, what: str) -> list[float]:
 def parse_prior_intrinsics(text: str, option: str = "--prior-intrinsics") -> np.ndarray:
     """``fu,fv,u0,v0`` in pixels to a camera matrix (skew 0)."""
     fu, fv, u0, v0 = parse_numbers(text, 4, option)
-    if fu <= 0 or fv <= 0:
-        raise InputError(f"{option}: focal lengths must be positive, got fu={fu}, fv={fv}")
+    if fu < 1 or fv < 1:
+        raise InputError(f"{option}: focal lengths must be at least 1 px, got fu={fu:g}, fv={fv:g}")
     if max(fu, fv, abs(u0), abs(v0)) > MAX_PIXELS:
         raise InputError(f"{option}: {text!r} is beyond any camera (at most {MAX_PIXELS:.0e} px)")
     return np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])

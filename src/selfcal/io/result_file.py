@@ -46,6 +46,7 @@ from selfcal.errors import InputError
 from selfcal.io.output import write_text
 from selfcal.io.structured import read_structured_file
 from selfcal.records import RecordError
+from selfcal.plain import number_problem
 from selfcal.camera import MAX_PIXELS, DistortionModel
 from selfcal.result import Calibration, Method, Verdict
 from selfcal.session import Setup
@@ -89,6 +90,9 @@ def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
         raise InputError(f"{source}: not a {RESULT_FORMAT} file (format {found!r}); write one with "
                          "'selfcal solve SESSION --json > result.json'")
     problem = _type_problem(data)
+    oversized = number_problem(data)
+    if problem is None and oversized is not None:
+        problem = (oversized, "a number a float can hold")
     if problem is not None:
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {problem[0]!r} must be {problem[1]}; "
                          "write it anew with 'selfcal solve SESSION --json'")
@@ -97,8 +101,8 @@ def result_from_dict(data: object, *, source: str = "<result>") -> Calibration:
     except RecordError as error:
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {error.args[0]!r} must be {error.args[1]}; "
                          "write it anew with 'selfcal solve SESSION --json'") from None
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
-        field = error.args[0] if isinstance(error, KeyError) and error.args else error
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as error:
+        field = error.args[0] if isinstance(error, KeyError) and error.args else str(error)[:120]
         raise InputError(f"{source}: a {RESULT_FORMAT} file, but its field {field!r} is missing or malformed; "
                          "write it anew with 'selfcal solve SESSION --json'") from None
     problem = result_problem(calibration)
@@ -183,6 +187,11 @@ def result_problem(calibration: Calibration) -> tuple[str, str] | None:
             return "covariance", "parameters: unique names, the hand-eye's " + ", ".join(HAND_EYE) + " among them"
         if uncertainty.covariance.shape != (len(names),) * 2:
             return "covariance", "a square matrix with a row per parameter"
+    residuals = calibration.residuals
+    if residuals is not None:
+        values = [residuals.rms_px, residuals.max_px, *residuals.per_station.values(), *residuals.per_point.values()]
+        if not all(np.isnan(v) or 0 <= v < MAX_PIXELS for v in values):  # NaN: a station without observations
+            return "residuals", f"residuals in pixels (from 0 to {MAX_PIXELS:.0e})"
     points = calibration.points_scene
     if points is not None and (points.ndim != 2 or points.shape[1] != 3):
         return f"points_{calibration.points_frame}", "a position [x, y, z] per point"

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from selfcal.errors import InputError
 from selfcal.geometry import make_transform, rotation_angle_deg
 from selfcal.planning.guesses import Guesses
-from selfcal.session import scene_mount_poses
+from selfcal.session import MAX_REACH_M, scene_mount_poses
 
 #: Points nearer the camera than this share of their guessed reference depth count as not in front of it.
 MIN_DEPTH_SHARE = 0.3
@@ -52,15 +52,17 @@ class Bounds:
     margin_px: float = 20.0
 
     def __post_init__(self):
-        if not 0 < self.max_translation_mm < np.inf:
-            raise InputError(f"--max-translation must be positive and finite, got {self.max_translation_mm}")
+        if not 0 < self.max_translation_mm <= MAX_REACH_M * 1000.0:
+            raise InputError(f"--max-translation must be positive and at most {MAX_REACH_M:g} m, got "
+                             f"{self.max_translation_mm:g} mm")
         if not 0 < self.max_rotation_deg <= 90:
             raise InputError(f"--max-rotation must be above 0 and at most 90 deg, got {self.max_rotation_deg}")
         if not 0 <= self.margin_px < np.inf:
             raise InputError(f"--margin must be at least 0 px, got {self.margin_px}")
         if self.workspace_mm is not None:
             box = np.asarray(self.workspace_mm, dtype=float)
-            if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] >= box[:, 1]):
+            if (box.shape != (3, 2) or not np.all(np.abs(box) <= MAX_REACH_M * 1000.0)
+                    or np.any(box[:, 0] >= box[:, 1])):
                 raise InputError("--workspace: give XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX with each minimum below its maximum")
             object.__setattr__(self, "workspace_mm", box)
 

@@ -93,6 +93,10 @@ _TARGET_UNITS = {"rot": ("deg",), "t": ("mm", "m"), "fu": ("px", "%"), "fv": ("p
                  "v0": ("px", "%")}
 
 
+#: The standard errors a target may ask for, in its units (degrees, millimetres, pixels, percent).
+TARGET_RANGE = (1e-9, 1e6)
+
+
 @dataclass(frozen=True)
 class Target:
     """Standard errors a plan aims at, by quantity: ``rot`` (the hand-eye rotation angle's RMS, degrees),
@@ -117,8 +121,11 @@ class Target:
                 number = float(value[: -len(unit)])
             except ValueError:
                 raise InputError(f"--target-std: {item!r}: {value[:-len(unit)]!r} is not a number") from None
-            if not 0 < number < np.inf:
-                raise InputError(f"--target-std: {item!r}: the standard error must be positive and finite")
+            if not TARGET_RANGE[0] <= number <= TARGET_RANGE[1]:
+                raise InputError(f"--target-std: {item!r}: the standard error must be between {TARGET_RANGE[0]:g} and "
+                                 f"{TARGET_RANGE[1]:g}")
+            if key in std:
+                raise InputError(f"--target-std: {key} is given twice; give each quantity once")
             std[key] = float(number * {"%": fu_px / 100, "m": 1000.0}.get(unit, 1.0))
         if not std:
             raise InputError(f"--target-std: no quantity given (for example {DEFAULT_TARGET})")

@@ -30,14 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
-from selfcal.camera import Distortion
+from selfcal.camera import MAX_PIXELS, Distortion
 from selfcal.errors import InputError
-from selfcal.plain import matrix_to_list
+from selfcal.plain import matrix_to_list, nesting_problem, number_problem
+from selfcal.io.result_file import MAX_DISTORTION
 from selfcal.io.session_file import session_from_dict, session_to_dict
 from selfcal.io.structured import read_structured_file, write_structured_file
 from selfcal.planning.guesses import Guesses
-from selfcal.session import Session, Setup
+from selfcal.session import MAX_REACH_M, Session, Setup
 from selfcal.units import length_to_mm, mm_to_length
+
+
+#: Levels a plan block nests at most (its deepest field, ``plan.guesses.points_camera[i][j]``, is 4 down).
+PLAN_NESTING = 8
 
 
 @dataclass(frozen=True)
@@ -60,8 +65,8 @@ class PlanFile:
 def _float_array(value, shape, where: str) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: expected numbers, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{where}: expected numbers, got {str(value)[:80]!r}") from None
     if (shape[0] is not None and array.shape != shape) or (shape[0] is None and (array.ndim != 2 or array.shape[1] != 3)):
         raise InputError(f"{where}: expected an array of shape {shape}, got {array.shape}")
     if not np.all(np.isfinite(array)):
@@ -82,9 +87,38 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
         T = _float_array(data[mount], (4, 4), f"{where}.{mount}")
         points = _float_array(data["points_camera"], (None, 3), f"{where}.points_camera")
         distortion = Distortion.from_dict(data.get("distortion") or {})
-    except (KeyError, TypeError, ValueError) as error:
-        raise InputError(f"{where}: missing or malformed field ({error})") from None
+    except (KeyError, TypeError, ValueError, OverflowError) as error:
+        raise InputError(f"{where}: missing or malformed field ({str(error)[:120]})") from None
+    fu, fv, u0, v0 = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    if not (np.all(np.isfinite(K)) and fu > 0 and fv > 0 and max(fu, fv, abs(u0), abs(v0)) <= MAX_PIXELS):
+        raise InputError(f"{where}.intrinsics: fu, fv, u0, v0 must be pixels of a camera (fu, fv > 0, at most "
+                         f"{MAX_PIXELS:.0e})")
+    R = T[:3, :3]
+    if not (np.abs(R).max() <= 1.0 + 1e-6 and np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
+            and np.allclose(T[3], [0, 0, 0, 1])):
+        raise InputError(f"{where}.{mount}: not a rigid transform (an orthonormal rotation, last row 0 0 0 1)")
+    reach = MAX_REACH_M * 1000.0 / length_to_mm(1.0, session.length_unit)
+    if np.abs(T[:3, 3]).max() > reach or np.abs(points).max() > reach or not np.all(points[:, 2] > 0):
+        raise InputError(f"{where}: the mount and points_camera must lie within {MAX_REACH_M:g} m, every point in "
+                         "front of the camera (z > 0)")
+    if not np.all(np.abs(distortion.vector) < MAX_DISTORTION):
+        raise InputError(f"{where}.distortion: coefficients below {MAX_DISTORTION:g}")
     return guesses_in_mm(session, K, T, points, distortion)
+
+
+def _plan_problem(plan: dict) -> str | None:
+    """What makes a plan block unreadable (a number that is NaN, infinite or beyond a float; keys that are not
+    text; kinds that are not a mapping of names to kinds), or None."""
+    deep = nesting_problem(plan, PLAN_NESTING, "plan")
+    if deep is not None:
+        return f"{deep}: nested deeper than a plan block ({PLAN_NESTING} levels)"
+    found = number_problem(plan, "plan", finite=True)
+    if found is not None:
+        return f"{found} is not a finite number"
+    kinds = plan.get("kinds", {})
+    if not (isinstance(kinds, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in kinds.items())):
+        return "plan.kinds: a mapping of station names to motion kinds"
+    return None
 
 
 def guesses_in_mm(session: Session, K: np.ndarray, T_mount_camera: np.ndarray, points_camera: np.ndarray,
@@ -129,4 +163,7 @@ def load_plan(path: str | Path) -> PlanFile:
     plan = data.get("plan")
     if plan is not None and not isinstance(plan, dict):
         raise InputError(f"{path}: field 'plan' must be a mapping")
+    problem = None if plan is None else _plan_problem(plan)
+    if problem is not None:
+        raise InputError(f"{path}: {problem}; write the plan anew with 'selfcal plan'")
     return PlanFile(session, plan)

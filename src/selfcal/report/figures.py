@@ -23,10 +23,12 @@ def plain_text():
 
 
 def _save(figure, path: Path) -> Path:
-    with warnings.catch_warnings():  # long labels: the layout does what it can, the user has nothing to fix
+    # long labels: the layout does what it can; a name in a script the font lacks is drawn as boxes: the user has
+    # nothing to fix in either
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         figure.tight_layout()
-    figure.savefig(path, dpi=90)
+        figure.savefig(path, dpi=90)
     plt.close(figure)
     return path
 
