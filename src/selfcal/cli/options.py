@@ -53,7 +53,11 @@ def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str 
     """A transform from ``CONVENTION:values`` (lengths in ``length_unit``), or, with ``result_file``, from a
     selfcal-result/1 file's ``T_flange_camera`` (``T_base_camera`` for eye-to-hand) converted to ``length_unit``."""
     path = Path(text)
-    if result_file and path.is_file():
+    try:
+        is_file = result_file and path.is_file()
+    except OSError:  # a name too long to be a file: the value is a pose
+        is_file = False
+    if is_file:
         try:
             calibration = load_result(path)  # the one checked reading of a result file
         except InputError as error:
