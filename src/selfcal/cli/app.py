@@ -22,6 +22,8 @@ INTERNAL_ERROR_EXIT = 3
 #: The optional libraries some commands import when they run, and the extra of selfcal that brings each.
 OPTIONAL_LIBRARIES = {"cv2": ("OpenCV", "vision"), "matplotlib": ("matplotlib", "report"), "tqdm": ("tqdm", "vision"),
                       "rosbags": ("rosbags", "ros")}
+#: Commands whose optional libraries one extra brings together (pyproject.toml).
+COMMAND_EXTRAS = {"experiment": "lab", "report": "report"}
 
 
 class CommandError(click.ClickException):
@@ -100,6 +102,7 @@ class _Group(click.Group):
             if error.name not in OPTIONAL_LIBRARIES:
                 raise
             library, extra = OPTIONAL_LIBRARIES[error.name]
+            extra = COMMAND_EXTRAS.get(ctx.invoked_subcommand, extra)  # the extra that brings all the command needs
             alternative = " (or any OpenCV wheel >= 4.10)" if error.name == "cv2" else ""
             raise CommandError(f"'selfcal {ctx.invoked_subcommand}' needs {library}, which is not installed; "
                                f"pip install 'selfcal[{extra}]' brings it{alternative}") from None

@@ -227,7 +227,9 @@ def calibration_options(command):
                      help="refined: robust loss."),
         click.option("--loss-scale", type=POSITIVE, default=1.0, show_default=True, metavar="PX",
                      help="refined: scale of the robust loss in pixels."),
-        pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations."),
+        pixel_noise_option("Expected image noise: weighs the refinement and sets the verdict's expectations "
+                           "(refined with the default --robot-noise auto: the start of the noise estimated from "
+                           "the data)."),
         click.option("--robot-noise", callback=robot_noise, default="auto", show_default=True,
                      metavar="MM,DEG|auto|none",
                      help="refined: noise of the recorded flange poses (position mm, orientation deg, whatever the "

@@ -118,3 +118,7 @@ def _check_stored(result_path: str, session_path: str, session, pixel_noise_px: 
         click.echo("verdict: " + ("still valid" if found.predicts else "no longer valid"))
     if not found.predicts:
         sys.exit(FAILED_VERDICT_EXIT)
+
+
+# validate is the cross-validation: the calibration options' --no-validate is refused here, and not offered
+next(p for p in validate.params if p.name == "no_validate").hidden = True

@@ -121,7 +121,7 @@ def check_flange_moves(plan: MotionPlan, reason: str) -> None:
     if largest_mm < UNIT_HINT_MM:
         raise DegenerateError(f"{reason}; the flange moves by at most {largest_mm:.3g} mm between stations, "
                               "which no calibration can use: if the poses are in metres, the session must "
-                              "say units.length: m")
+                              "say units.length: m (selfcal extract --units m)")
 
 
 def check_motions(session: Session, tolerances: Tolerances) -> None:
@@ -142,7 +142,7 @@ def check_motions(session: Session, tolerances: Tolerances) -> None:
         raise DegenerateError(
             f"the flange moves by at most {moved_mm:.3g} mm between stations, which no calibration can use (the scale "
             "of the scene and of the hand-eye translation cannot be told apart): if the poses are in metres, the "
-            "session must say units.length: m; else add stations that move the flange")
+            "session must say units.length: m (selfcal extract --units m); else add stations that move the flange")
 
 
 def check_linear_plan(plan: MotionPlan) -> None:
