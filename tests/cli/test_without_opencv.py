@@ -91,3 +91,14 @@ def test_the_report_without_matplotlib_names_its_extra(tmp_path):
     assert code == 2 and "Traceback" not in err
     assert err.strip().splitlines() == ["selfcal: error: 'selfcal report' needs matplotlib, which is not installed; "
                                         "pip install 'selfcal[report]' brings it"]
+
+
+def test_the_experiment_without_its_libraries_names_the_lab(tmp_path):
+    """The lab needs OpenCV, matplotlib and tqdm: whichever is missing first, the hint is the extra with all three."""
+    code, out, err = run_blocked(
+        "from selfcal.cli import main\n"
+        f"sys.argv = ['selfcal', 'experiment', 'image-noise', '--trials', '2', '--out', {str(tmp_path / 'x')!r}]\n"
+        "main()\n")
+    assert code == 2 and "Traceback" not in err
+    [line] = err.strip().splitlines()
+    assert line.startswith("selfcal: error: 'selfcal experiment' needs ") and "pip install 'selfcal[lab]'" in line
