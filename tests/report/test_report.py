@@ -340,3 +340,11 @@ def test_long_names_and_a_point_far_outside_the_image_keep_every_overlay(rendere
     checker = checked_page(tmp_path / "page" / "index.html")
     overlays = [src for src in checker.images if src.startswith("overlays/")]
     assert len(overlays) == 11 and all(len(Path(src).name.encode()) < 100 for src in overlays)
+
+
+def test_the_page_writes_any_number_a_file_can_hold():
+    """A plan block's or result's number as YAML gives it: an integer beyond 64 bits (exit 3 before), one of
+    400 digits, NaN, a boolean."""
+    from selfcal.report.page import _g
+
+    assert [_g(10 ** 20, 3), _g(10 ** 400), _g(float("nan")), _g(True), _g(1.23456)] == ["1e+20", "-", "-", "-", "1.235"]

@@ -53,8 +53,13 @@ def _table(header: list[str], rows: list[list], numeric_from: int = 1) -> str:
 
 def _g(value, digits: int = 4) -> str:
     """A number for the page; "-" for a missing or non-finite one, or anything that is not a number."""
-    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    return f"{value:.{digits}g}" if real and np.isfinite(value) else "-"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return "-"
+    try:
+        number = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        return "-"
+    return f"{number:.{digits}g}" if np.isfinite(number) else "-"
 
 
 def _parameters(calibration: Calibration, unit: str) -> str:
