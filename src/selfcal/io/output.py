@@ -110,8 +110,12 @@ def page_and_files(folder: str | Path, subfolders: tuple[str, ...]) -> Iterator[
         for name in subfolders:
             sub = folder / name
             for entry in sub.iterdir():
-                if condition(tag in entry.name):
-                    shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+                if not condition(tag in entry.name):
+                    continue
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
             if not any(sub.iterdir()):
                 sub.rmdir()
 

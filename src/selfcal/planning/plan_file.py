@@ -107,8 +107,8 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
 
 
 def _plan_problem(plan: dict) -> str | None:
-    """What makes a plan block unreadable (a number that is NaN, infinite or beyond a float; keys that are not
-    text; kinds that are not a mapping of names to kinds), or None."""
+    """What makes a plan block unreadable (nesting deeper than a plan's, a number that is NaN, infinite or beyond a
+    float, kinds that are not a mapping of names to kinds), or None."""
     deep = nesting_problem(plan, PLAN_NESTING, "plan")
     if deep is not None:
         return f"{deep}: nested deeper than a plan block ({PLAN_NESTING} levels)"
