@@ -65,6 +65,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import traceback
 import xml.etree.ElementTree as ElementTree
@@ -444,6 +445,10 @@ class Outcome:
 class Runner:
     """Runs ``selfcal ARGS`` in-process, with a time limit, recording internal errors with their traceback."""
 
+    #: How long past the time limit a command stuck in C code (where the alarm cannot interrupt it) may run
+    #: before the watchdog gives up on the process.
+    GRACE_S = 60.0
+
     def __init__(self, timeout: float):
         os.environ.pop("SELFCAL_DEBUG", None)
         self.timeout = timeout
@@ -451,14 +456,26 @@ class Runner:
         self.spy = _EnvironSpy()
         importlib.import_module("selfcal.cli.solve").os = _OsProxy(self.spy)
         signal.signal(signal.SIGALRM, self._alarm)
+        #: Called from the watchdog thread with the arguments and the main thread's Python stack of a command
+        #: stuck in C code; it must end the process (the main thread cannot be freed).
+        self.on_hang: Callable[[list[str], list], None] | None = None
 
     @staticmethod
     def _alarm(signum, frame):
         raise CaseTimeout()
 
+    def _hung(self, args: list[str], main_thread: int):
+        frames = traceback.extract_stack(sys._current_frames()[main_thread])
+        if self.on_hang is not None:
+            self.on_hang(args, frames)
+        os._exit(1)
+
     def run(self, args: list[str]) -> Outcome:
         self.spy.caught = None
         start = time.perf_counter()
+        watchdog = threading.Timer(self.timeout + self.GRACE_S, self._hung, (args, threading.get_ident()))
+        watchdog.daemon = True
+        watchdog.start()
         signal.setitimer(signal.ITIMER_REAL, self.timeout)
         try:
             result = self.runner.invoke(cli, args, catch_exceptions=True)
@@ -468,6 +485,7 @@ class Runner:
                            time.perf_counter() - start)
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
+            watchdog.cancel()
         error, frames = None, []
         if result.exception is not None and not isinstance(result.exception, SystemExit):
             error, frames = result.exception, traceback.extract_tb(result.exc_info[2])
@@ -738,7 +756,7 @@ def structured_file_problems(path: Path, what: str) -> list[Problem]:
         return [Problem("unparsable-output", f"{what}: {type(error).__name__}", f"{error}"[:300])]
     bad = list(_finite_numbers(data))  # YAML's .nan and .inf, JSON's NaN and Infinity, parse as such
     if bad:
-        where = _path_text(tuple(k for k in bad[0] if not isinstance(k, int))[:3]) if bad else "?"
+        where = str(bad[0][0]) if bad and bad[0] else "?"  # by top-level field: a block copied whole is one finding
         return [Problem("nan-in-output", f"{what}: NaN/inf written at {where}",
                         f"at {[_path_text(p) for p in bad[:3]]}")]
     return []
@@ -1940,6 +1958,49 @@ def summary(harness: Harness) -> str:
     return "\n".join(lines)
 
 
+def finish(harness: Harness, args: argparse.Namespace, work: Path) -> None:
+    """Check the failures with the console script, print the table and the failures, write the JSON report, and
+    remove the temporary working folder (but for the failures' inputs when there is no --artifacts)."""
+    harness.verify(args.timeout)
+    print(summary(harness), file=sys.__stdout__, flush=True)  # (the watchdog calls this while the runner captures)
+    if args.json_report:
+        args.json_report.write_text(json.dumps({
+            "seed": args.seed, "cases": args.cases,
+            "surfaces": {name: {"cases": s.cases, "commands": s.commands, "codes": dict(s.codes), "seconds": s.seconds,
+                                "stopped_by_time": s.stopped_by_time} for name, s in harness.stats.items()},
+            "failures": [{**dataclasses.asdict(f), "inputs": {k: v[:4000].decode("utf-8", "backslashreplace")
+                                                              for k, v in f.inputs.items()}}
+                         for f in harness.failures.values()]}, indent=1))
+    os.chdir(work.parent)
+    if args.work is None:
+        for entry in work.iterdir():
+            if entry.name != "failures":
+                shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink()
+        if not (work / "failures").exists():
+            work.rmdir()
+
+
+def hang_handler(harness: Harness, args: argparse.Namespace, work: Path, started: list):
+    """What the watchdog does with a command stuck in C code: the case becomes a failure ``hang`` (its folder
+    copied as it stands), the run ends with what it found so far (the other surfaces can be run on their own)."""
+    def handle(arguments: list[str], frames: list):
+        surface, stats = next(reversed(harness.stats.items()))
+        stats.seconds = time.perf_counter() - started[0]
+        own = [f for f in frames if "/selfcal/" in f.filename]
+        key = f"stuck in C code under {_frame_text((own or frames)[-1])}"
+        failure = Failure(surface, "hang", key, f"no return after {args.timeout + Runner.GRACE_S:g} s; the run "
+                          f"stopped here (case {stats.cases + 1} of {surface})",
+                          [_frame_text(f) + "\n      " + (f.line or "") for f in frames[-3:]],
+                          _quote_args(arguments), {}, [], args=list(arguments))
+        folder = (harness.artifacts or work / "failures") / f"{len(harness.failures) + 1:03d}-{surface}-hang"
+        shutil.copytree(harness.case_dir, folder / "inputs", symlinks=True, dirs_exist_ok=True)
+        failure.folder = str(folder)
+        harness.failures[(surface, "hang", key)] = failure
+        print(f"  [{surface}] HANG: {key}; ending the run", file=sys.__stderr__, flush=True)
+        finish(harness, args, work)
+    return handle
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -1997,30 +2058,16 @@ def main(argv: list[str] | None = None) -> int:
             report_start.append(time.perf_counter() - start)
     harness.run_case = timed_run_case
 
-    for index, name in enumerate(args.surface or SURFACES):
+    started = [time.perf_counter()]
+    runner.on_hang = hang_handler(harness, args, work, started)
+    for name in args.surface or SURFACES:
         seconds = args.max_seconds if args.max_seconds is not None else DEFAULT_SECONDS.get(name)
         print(f"surface {name}: up to {args.cases} cases" + (f" or {seconds:g} s" if seconds else ""), file=sys.stderr)
         rng = np.random.default_rng([args.seed, SURFACES.index(name)])
+        started[0] = time.perf_counter()
         harness.surface(name, generators[name], args.cases, seconds, rng)
 
-    harness.verify(args.timeout)
-    text = summary(harness)
-    print(text)
-    if args.json_report:
-        args.json_report.write_text(json.dumps({
-            "seed": args.seed, "cases": args.cases,
-            "surfaces": {name: {"cases": s.cases, "commands": s.commands, "codes": dict(s.codes), "seconds": s.seconds,
-                                "stopped_by_time": s.stopped_by_time} for name, s in harness.stats.items()},
-            "failures": [{**dataclasses.asdict(f), "inputs": {k: v[:4000].decode("utf-8", "backslashreplace")
-                                                              for k, v in f.inputs.items()}}
-                         for f in harness.failures.values()]}, indent=1))
-    os.chdir(work.parent)
-    if args.work is None:  # the temporary folder goes, but for the failures' inputs when there is no --artifacts
-        for entry in work.iterdir():
-            if entry.name != "failures":
-                shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink()
-        if not (work / "failures").exists():
-            work.rmdir()
+    finish(harness, args, work)
     return 1 if harness.failures else 0
 
 
