@@ -187,6 +187,7 @@ def test_a_target_that_cannot_be_met_says_what_the_plan_reaches(tmp_path):
     (("--robot-noise", "1e308,1e308"), "must be two positive numbers (mm, deg; at most 1e+06 mm"),
     (("--target-std", "rot=1e308deg"), "the standard error must be between"),
     (("--target-std", "rot=0.5deg,rot=0.1deg"), "rot is given twice"),
+    (("--pixel-noise", "1e-320"), "must be at least 1e-06"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, change, message):
     args = list(PAPER)
@@ -208,6 +209,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, change, message):
     (lambda plan: plan["guesses"].update(distortion={"fu": 800}), "the coefficients are k1, k2, p1, p2"),
     (lambda plan: plan["guesses"]["points_camera"][0].__setitem__(2, -500.0), "in front of the camera"),
     (lambda plan: plan.update(deep=[[[[[[[[[[1]]]]]]]]]]), "nested deeper than a plan block"),
+    (lambda plan: plan["guesses"]["points_camera"].pop(), "points for the session's"),
 ])
 def test_a_damaged_plan_block_is_one_line_and_exit_2(plan_file, tmp_path, edit, message):
     """A plan file's block is checked before anything reads or copies it (simulate --plan wrote NaN and copied

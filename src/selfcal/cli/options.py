@@ -98,8 +98,8 @@ class FiniteFloat(click.ParamType):
 
     name = "number"
 
-    def __init__(self, low: float | None = None, *, open_low: bool = False):
-        self.low, self.open_low = low, open_low
+    def __init__(self, low: float | None = None, *, open_low: bool = False, high: float | None = None):
+        self.low, self.open_low, self.high = low, open_low, high
 
     def convert(self, value, param, ctx):
         try:
@@ -110,12 +110,16 @@ class FiniteFloat(click.ParamType):
             self.fail(f"{value!r}: give a finite number", param, ctx)
         if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
             self.fail(f"{value!r} must be {'above' if self.open_low else 'at least'} {self.low:g}", param, ctx)
+        if self.high is not None and number > self.high:
+            self.fail(f"{value!r} must be at most {self.high:g}", param, ctx)
         return number
 
 
 #: A positive finite number, and a non-negative one.
 POSITIVE = FiniteFloat(0.0, open_low=True)
 NON_NEGATIVE = FiniteFloat(0.0)
+#: An image noise in pixels: from a millionth of a pixel (below it the weights overflow) to 10 000 px.
+PIXEL_NOISE = FiniteFloat(1e-6, high=1e4)
 
 
 def tolerance_options(command):
@@ -147,7 +151,7 @@ def prior_options(command):
 
 
 def pixel_noise_option(help_text: str):
-    return click.option("--pixel-noise", type=POSITIVE, default=PIXEL_NOISE_PX,
+    return click.option("--pixel-noise", type=PIXEL_NOISE, default=PIXEL_NOISE_PX,
                         show_default=True, metavar="PX", help=help_text)
 
 

@@ -9,7 +9,7 @@ import click
 import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
-from selfcal.cli.options import (NON_NEGATIVE, POSITIVE, parse_numbers, parse_pose_option, parse_prior_intrinsics,
+from selfcal.cli.options import (NON_NEGATIVE, PIXEL_NOISE, POSITIVE, parse_numbers, parse_pose_option, parse_prior_intrinsics,
                                  pose_convention, robot_noise)
 from selfcal.errors import InputError
 from selfcal.session import Setup
@@ -144,7 +144,7 @@ def _write_csv(path: Path, names: list[str], poses: np.ndarray, convention: str,
               help="Box the flange origin must stay in, base frame (--units).")
 @click.option("--margin", type=NON_NEGATIVE, default=20.0, show_default=True, metavar="PX",
               help="Every point stays this far inside the image at every station.")
-@click.option("--pixel-noise", type=POSITIVE, default=PIXEL_NOISE_PX, show_default=True, metavar="PX",
+@click.option("--pixel-noise", type=PIXEL_NOISE, default=PIXEL_NOISE_PX, show_default=True, metavar="PX",
               help="Expected image noise the accuracy is predicted at.")
 @click.option("--robot-noise", callback=robot_noise, default="none", show_default=True, metavar="MM,DEG|none",
               help="Noise of the robot's pose readings put into the prediction: position in millimetres and "

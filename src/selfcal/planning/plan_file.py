@@ -103,6 +103,8 @@ def guesses_from_dict(data: object, session: Session, *, where: str) -> Guesses:
                          "front of the camera (z > 0)")
     if not np.all(np.abs(distortion.vector) < MAX_DISTORTION):
         raise InputError(f"{where}.distortion: coefficients below {MAX_DISTORTION:g}")
+    if session.n_points and len(points) != session.n_points:
+        raise InputError(f"{where}.points_camera: {len(points)} points for the session's {session.n_points}")
     return guesses_in_mm(session, K, T, points, distortion)
 
 
