@@ -28,12 +28,22 @@ long strings, unicode, NaN/inf/1e308/huge integers, wrong types and shapes, deep
 ``bags``     ``selfcal extract --bag`` on ROS 1/ROS 2 bags written with rosbags, with mutated messages,
              metadata and bytes, and hostile topic and frame options.
 
-Commands run in-process (``click.testing.CliRunner`` on ``selfcal.cli.cli``). ``selfcal solve`` catches a bug
-on one file itself and exits 3; to get that exception's traceback without changing what the command does, the
-harness replaces ``os`` in ``selfcal.cli.solve`` by a proxy whose ``environ.get("SELFCAL_DEBUG")`` records the
+Commands run in-process (``click.testing.CliRunner`` on ``selfcal.cli.cli``), each case in a child forked from
+the harness: a command that crashes the interpreter (a segfault in a C extension) is a failure ``crash``, one
+stuck past ``--timeout`` in Python a failure ``timeout`` (an alarm), one stuck in C code (where no alarm reaches)
+a failure ``hang`` (the child killed); faulthandler gives their stacks. ``selfcal solve`` catches a bug on one
+file itself and exits 3; to get that exception's traceback without changing what the command does, the harness
+replaces ``os`` in ``selfcal.cli.solve`` by a proxy whose ``environ.get("SELFCAL_DEBUG")`` records the
 exception being handled (and answers as the real environment does). Failures are deduplicated by kind,
 exception type and innermost traceback frame (and innermost frame inside selfcal), or by kind and a template of
-the message; each is shrunk to one mutation where one suffices and reported with the command line and input.
+the message; each is shrunk to one mutation where one suffices, saved with the folder its command ran in, run
+once more with the installed console script (its real exit code), and reported with the command line and input.
+Findings beside the rule's failures: ``python-warning`` (a Python warning on stderr), ``unnamed-error`` (an
+exit-2 message that names none of the case's files or options), ``type-drift`` (a value PyYAML reads as another
+type than in the base's export), ``input-changed`` and ``leftover`` (paths).
+
+To fuzz another state of the library than the installed one (a snapshot of a working tree), put its ``src`` first
+on ``PYTHONPATH``.
 
 Run (from the repository, one process; the slow surfaces stop at their time budget)::
 
@@ -52,12 +62,15 @@ import ast
 import copy
 import csv
 import dataclasses
+import faulthandler
 import importlib
 import io
 import json
 import math
 import os
+import pickle
 import re
+import select
 import shlex
 import shutil
 import signal
@@ -445,10 +458,6 @@ class Outcome:
 class Runner:
     """Runs ``selfcal ARGS`` in-process, with a time limit, recording internal errors with their traceback."""
 
-    #: How long past the time limit a command stuck in C code (where the alarm cannot interrupt it) may run
-    #: before the watchdog gives up on the process.
-    GRACE_S = 60.0
-
     def __init__(self, timeout: float):
         os.environ.pop("SELFCAL_DEBUG", None)
         self.timeout = timeout
@@ -456,26 +465,14 @@ class Runner:
         self.spy = _EnvironSpy()
         importlib.import_module("selfcal.cli.solve").os = _OsProxy(self.spy)
         signal.signal(signal.SIGALRM, self._alarm)
-        #: Called from the watchdog thread with the arguments and the main thread's Python stack of a command
-        #: stuck in C code; it must end the process (the main thread cannot be freed).
-        self.on_hang: Callable[[list[str], list], None] | None = None
 
     @staticmethod
     def _alarm(signum, frame):
         raise CaseTimeout()
 
-    def _hung(self, args: list[str], main_thread: int):
-        frames = traceback.extract_stack(sys._current_frames()[main_thread])
-        if self.on_hang is not None:
-            self.on_hang(args, frames)
-        os._exit(1)
-
     def run(self, args: list[str]) -> Outcome:
         self.spy.caught = None
         start = time.perf_counter()
-        watchdog = threading.Timer(self.timeout + self.GRACE_S, self._hung, (args, threading.get_ident()))
-        watchdog.daemon = True
-        watchdog.start()
         signal.setitimer(signal.ITIMER_REAL, self.timeout)
         try:
             result = self.runner.invoke(cli, args, catch_exceptions=True)
@@ -485,7 +482,6 @@ class Runner:
                            time.perf_counter() - start)
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
-            watchdog.cancel()
         error, frames = None, []
         if result.exception is not None and not isinstance(result.exception, SystemExit):
             error, frames = result.exception, traceback.extract_tb(result.exc_info[2])
@@ -533,6 +529,7 @@ def _error_template(text: str) -> str:
     text = re.sub(r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"", "'…'", text)
     text = re.sub(r"(?:/[^\s:;,()]+)+", "PATH", text)
     text = re.sub(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", "N", text)
+    text = re.sub(r"N(?:[,;] ?N){2,}", "N,...", text)  # a list of numbers, whatever its length
     text = re.sub(r"(\S)\1{20,}", r"\1…", text)
     return text[:160]
 
@@ -920,22 +917,23 @@ class Harness:
         os.chdir(self.case_dir)
         return self.case_dir
 
-    def execute(self, case: Case, ops: list[Op], stats: SurfaceStats | None, stop_before: int | None = None):
+    def execute(self, case: Case, ops: list[Op], stop_before: int | None = None, notify=None):
         """Build the case with ``ops`` and run its steps (up to step ``stop_before``, which is not run); returns
-        the problems, each with the index of its step, and the bytes of the case's input files."""
+        the problems (each with its step's index and arguments), the bytes of the case's input files and the
+        exit code of every command run. ``notify`` is told of each command before it runs."""
         self.fresh_case_dir()
         steps, inputs = case.build(ops)
         snapshot = {name: Path(name).read_bytes() for name in inputs if Path(name).is_file()}
-        found = []
+        found, codes = [], []
         for index, step in enumerate(steps):
             if index == stop_before:
                 break
             if any("\x00" in a for a in step.args):  # no command line can hold a NUL byte (execve refuses it)
                 step = dataclasses.replace(step, args=[a.replace("\x00", "\x01") for a in step.args])
+            if notify is not None:
+                notify(("start", index, step.args))
             outcome = self.runner.run(step.args)
-            if stats is not None:
-                stats.commands += 1
-                stats.codes[outcome.code] += 1
+            codes.append(outcome.code)
             problems = standard_problems(outcome, step)
             if outcome.error is None and step.check is not None:
                 try:
@@ -943,27 +941,116 @@ class Harness:
                 except Exception as error:  # noqa: BLE001 - a check that fails is reported, not fatal
                     problems.append(Problem("harness-check", f"{type(error).__name__} in a check", repr(error)[:300],
                                             [_frame_text(f) for f in traceback.extract_tb(error.__traceback__)[-3:]]))
-            found += [(problem, index, step) for problem in problems]
+            found += [(problem, index, step.args) for problem in problems]
             if step.then is not None and outcome.error is None and not step.then(outcome):
                 break
-        return found, snapshot
+        return found, snapshot, codes
+
+    def isolated(self, case: Case, ops: list[Op], stop_before: int | None = None):
+        """:meth:`execute` in a forked child, so that a command that crashes the interpreter (a segfault in a
+        C extension) or hangs in C code (where no alarm interrupts it) is a finding, not the end of the run. The
+        child sends each command's start and its results through a pipe; the parent kills it when a command runs
+        past ``--timeout`` + GRACE_S (after asking faulthandler for its stack)."""
+        fault_log = self.work / "fault.log"
+        read_end, write_end = os.pipe()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: run the case, send the results, leave without cleaning up the parent's state
+            os.close(read_end)
+            try:
+                with open(fault_log, "w") as log, os.fdopen(write_end, "wb") as pipe:
+                    faulthandler.enable(log)  # every thread's stack: the crashing one is "Current thread"
+                    faulthandler.register(signal.SIGUSR1, log)
+
+                    def send(message):
+                        data = pickle.dumps(message)
+                        pipe.write(struct.pack(">Q", len(data)) + data)
+                        pipe.flush()
+                    try:
+                        send(("result", *self.execute(case, ops, stop_before, send)))
+                    except BaseException:  # noqa: BLE001 - a bug of the harness, told to the parent
+                        send(("error", traceback.format_exc()))
+            finally:
+                os._exit(0)
+        os.close(write_end)
+        buffer, messages, started = bytearray(), [], None
+        deadline = time.monotonic() + self.runner.timeout + self.GRACE_S
+        killed = None
+        while True:
+            ready, _, _ = select.select([read_end], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                os.kill(pid, signal.SIGUSR1)  # faulthandler writes the stuck stack to the log
+                time.sleep(1.0)
+                os.kill(pid, signal.SIGKILL)
+                killed = "hang"
+                break
+            chunk = os.read(read_end, 1 << 20)
+            if not chunk:
+                break
+            buffer += chunk
+            while len(buffer) >= 8 and len(buffer) >= 8 + struct.unpack(">Q", buffer[:8])[0]:
+                size = struct.unpack(">Q", buffer[:8])[0]
+                message = pickle.loads(bytes(buffer[8:8 + size]))
+                del buffer[:8 + size]
+                messages.append(message)
+                if message[0] == "start":
+                    started = message
+                    deadline = time.monotonic() + self.runner.timeout + self.GRACE_S
+        os.close(read_end)
+        _, status = os.waitpid(pid, 0)
+        result = next((m for m in messages if m[0] == "result"), None)
+        error = next((m for m in messages if m[0] == "error"), None)
+        if error is not None:
+            raise RuntimeError(f"the harness failed in the case: {error[1]}")
+        if result is not None and killed is None:
+            return result[1:]
+        # the child died (a signal) or was killed (a hang) in the middle of the command it said it started
+        signal_number = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
+        log = fault_log.read_text(errors="replace") if fault_log.exists() else ""
+        # the crashing thread (faulthandler calls it "Current thread"), or for a hang the main thread, whose
+        # identity the child shares with this process
+        blocks = re.split(r"\n(?=(?:Current thread|Thread) 0x)", log)
+        main = f"0x{threading.get_ident():016x}"
+        chosen = next((b for b in blocks if b.startswith("Current thread") and not killed), None) or \
+            next((b for b in blocks if main in b.split("\n", 1)[0]), log)
+        frames = re.findall(r'File "([^"]+)", line (\d+) in (\S+)', chosen)  # innermost first
+        own = [f for f in frames if "/selfcal/" in f[0] and "/cli/app.py" not in f[0]]
+        where = (lambda f: f"{f[0].split('/src/', 1)[-1].split('/site-packages/', 1)[-1]}:{f[1]} in {f[2]}")
+        index, arguments = (started[1], started[2]) if started else (0, [])
+        what = "hang" if killed else "crash"
+        cause = f"no return after {self.runner.timeout + self.GRACE_S:g} s" if killed else \
+            f"killed by {signal.Signals(signal_number).name}" if signal_number else f"exit status {status}"
+        problem = Problem(what, f"{arguments[0] if arguments else '?'}: {cause.split(' after')[0]} under "
+                          f"{where(own[0]) if own else (where(frames[0]) if frames else '?')}",
+                          f"{cause} (the interpreter's stack, innermost first, from faulthandler)",
+                          [where(f) for f in frames[:3]])
+        codes = [-(signal_number or signal.SIGKILL)]
+        snapshot = {}
+        return [(problem, index, arguments)], snapshot, codes
+
+    #: How long past ``--timeout`` a command may run (stuck in C code, where the alarm cannot stop it) before its
+    #: child process is killed.
+    GRACE_S = 30.0
 
     def run_case(self, surface: str, case: Case, stats: SurfaceStats):
-        found, snapshot = self.execute(case, case.ops, stats)
-        for problem, index, step in found:
+        found, snapshot, codes = self.isolated(case, case.ops)
+        stats.commands += len(codes)
+        stats.codes.update(codes)
+        for problem, index, args in found:
             key = (surface, problem.kind, problem.key)
             if key in self.failures:
                 self.failures[key].count += 1
                 continue
-            ops, inputs, detail, frames, args = case.ops, snapshot, problem.detail, problem.frames, step.args
+            ops, inputs, detail, frames = case.ops, snapshot, problem.detail, problem.frames
             if len(case.ops) > 1:  # shrink: the first single mutation that still shows the problem
                 for op in case.ops:
-                    again, again_inputs = self.execute(case, [op], None)
-                    same = [(p, i, s) for p, i, s in again if (p.kind, p.key) == (problem.kind, problem.key)]
+                    again, again_inputs, _ = self.isolated(case, [op])
+                    same = [(p, i, a) for p, i, a in again if (p.kind, p.key) == (problem.kind, problem.key)]
                     if same:
                         ops, inputs = [op], again_inputs
-                        (found_problem, index, step), = same[:1]
-                        detail, frames, args = found_problem.detail, found_problem.frames, step.args
+                        (found_problem, index, args), = same[:1]
+                        detail, frames = found_problem.detail, found_problem.frames
                         break
             failure = Failure(surface, problem.kind, problem.key, detail, frames, _quote_args(args), inputs,
                               [op.description for op in ops] + ([case.note] if case.note else []), args=list(args))
@@ -977,7 +1064,7 @@ class Harness:
         folder = (self.artifacts or self.work / "failures") / f"{number:03d}-{failure.surface}-{failure.kind}"
         shutil.rmtree(folder, ignore_errors=True)
         folder.mkdir(parents=True)
-        self.execute(case, ops, None, stop_before=index)
+        self.isolated(case, ops, stop_before=index)
         os.chdir(self.work)
         shutil.copytree(self.case_dir, folder / "inputs", symlinks=True)
         failure.folder = str(folder)
@@ -985,6 +1072,17 @@ class Harness:
             f"{failure.kind}: {failure.key}\n\ncommand (in inputs/):\n  {failure.command}\n\n"
             f"mutations:\n" + "".join(f"  {m}\n" for m in failure.mutations) + f"\ndetail:\n{failure.detail}\n\n"
             "last frames:\n" + "".join(f"  {f}\n" for f in failure.frames), encoding="utf-8")
+
+    def write_json(self, args: argparse.Namespace, partial: bool):
+        if not args.json_report:
+            return
+        args.json_report.write_text(json.dumps({
+            "seed": args.seed, "cases": args.cases, "partial": partial,
+            "surfaces": {name: {"cases": s.cases, "commands": s.commands, "codes": dict(s.codes), "seconds": s.seconds,
+                                "stopped_by_time": s.stopped_by_time} for name, s in self.stats.items()},
+            "failures": [{**dataclasses.asdict(f), "inputs": {k: v[:4000].decode("utf-8", "backslashreplace")
+                                                              for k, v in f.inputs.items()}}
+                         for f in self.failures.values()]}, indent=1))
 
     def verify(self, timeout: float):
         """Each failure's command again, as a user runs it: the installed ``selfcal`` in a copy of its inputs."""
@@ -1369,7 +1467,7 @@ def plan_option_args(rng: np.random.Generator) -> list[str]:
         elif flag in PLAN_CHOICES:
             options[flag] = str(rng.choice(PLAN_CHOICES[flag]))
         else:
-            convention, _, values = options.get(flag, PLAN_OPTIONS[flag]).partition(":")
+            convention, _, values = PLAN_OPTIONS[flag].partition(":")
             numbers = [float(v) for v in values.split(",")]
             options[flag] = (str(rng.choice([convention, "nope", "matrix", "kuka_abc"])) if rng.random() < 0.3
                              else convention) + ":" + number_text(rng, numbers)
@@ -1467,6 +1565,8 @@ def paths_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
     inputs_of = {"export": ["rich.result.json"], "report": ["rich.yaml", "rich.result.json"],
                  "solve-report": ["rich.yaml"], "extract-out": ["poses.csv"], "extract-overlays": ["poses.csv"]}
     inputs = inputs_of.get(command, [])
+    if "poses.csv" in inputs:
+        bases.images()  # rendered once, here in the parent, not in every case's child
     path, prepare = hostile_paths(rng, inputs[0] if inputs else None)
     format_name = str(rng.choice(EXPORT_FORMATS))
 
@@ -1673,19 +1773,26 @@ def images_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
     elif pick < 0.24:
         options += ["--mask", "mask.png"]
     overlays = rng.random() < 0.1
+    # a file name that is not UTF-8 (a glob hands it over with a lone surrogate), poses then paired by order
+    undecodable = names[int(rng.integers(len(names)))] if rng.random() < 0.05 else None
 
     def build(ops):
         Path("img").mkdir()
         damaged = {name: data for name, _, data in damage}
         for index, name in enumerate(names):
+            target = os.fsdecode(b"\xff" + name.encode()) if name == undecodable else name
             if name in damaged:
                 data = damaged[name]
                 if data == b"SWAP":
                     data = (folder / names[(index + 1) % len(names)]).read_bytes()
-                Path("img", name).write_bytes(data)
+                Path("img", target).write_bytes(data)
             else:
-                _link(folder / name, f"img/{name}")
-        _link(folder / "poses.csv", "poses.csv")
+                _link(folder / name, f"img/{target}")
+        if undecodable:
+            rows = (folder / "poses.csv").read_text().splitlines()
+            Path("poses.csv").write_text("".join(row.split(",", 1)[1] + "\n" for row in rows))
+        else:
+            _link(folder / "poses.csv", "poses.csv")
         if "--mask" in options:
             Path("mask.png").write_bytes(damage[0][2] if damage[0][2] != b"SWAP" else b"")
         args = ["extract", "--images", "img/*.png", "--poses", "poses.csv", "--pose-format", "csv:xyz_quat_wxyz",
@@ -1693,7 +1800,8 @@ def images_case(bases: Bases, rng: np.random.Generator, number: int) -> Case:
                 *(["--overlays", "overlays"] if overlays else [])]
         return [Step(args, check=lambda o: structured_file_problems(Path("out.yaml"), "extract") if o.code in (0, 1) else [])], \
             [f"img/{n}" for n, _, _ in damage] + (["mask.png"] if "--mask" in options else [])
-    return Case(build, [], "; ".join(f"img/{n}: {what}" for n, what, _ in damage) + f"; options {options}")
+    return Case(build, [], "; ".join(f"img/{n}: {what}" for n, what, _ in damage) + f"; options {options}"
+                + (f"; img/{undecodable} renamed b'\\xff{undecodable}', poses by order" if undecodable else ""))
 
 
 START_NS = 1_700_000_000 * 10**9
@@ -1962,15 +2070,8 @@ def finish(harness: Harness, args: argparse.Namespace, work: Path) -> None:
     """Check the failures with the console script, print the table and the failures, write the JSON report, and
     remove the temporary working folder (but for the failures' inputs when there is no --artifacts)."""
     harness.verify(args.timeout)
-    print(summary(harness), file=sys.__stdout__, flush=True)  # (the watchdog calls this while the runner captures)
-    if args.json_report:
-        args.json_report.write_text(json.dumps({
-            "seed": args.seed, "cases": args.cases,
-            "surfaces": {name: {"cases": s.cases, "commands": s.commands, "codes": dict(s.codes), "seconds": s.seconds,
-                                "stopped_by_time": s.stopped_by_time} for name, s in harness.stats.items()},
-            "failures": [{**dataclasses.asdict(f), "inputs": {k: v[:4000].decode("utf-8", "backslashreplace")
-                                                              for k, v in f.inputs.items()}}
-                         for f in harness.failures.values()]}, indent=1))
+    print(summary(harness), flush=True)
+    harness.write_json(args, partial=False)
     os.chdir(work.parent)
     if args.work is None:
         for entry in work.iterdir():
@@ -1978,27 +2079,6 @@ def finish(harness: Harness, args: argparse.Namespace, work: Path) -> None:
                 shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink()
         if not (work / "failures").exists():
             work.rmdir()
-
-
-def hang_handler(harness: Harness, args: argparse.Namespace, work: Path, started: list):
-    """What the watchdog does with a command stuck in C code: the case becomes a failure ``hang`` (its folder
-    copied as it stands), the run ends with what it found so far (the other surfaces can be run on their own)."""
-    def handle(arguments: list[str], frames: list):
-        surface, stats = next(reversed(harness.stats.items()))
-        stats.seconds = time.perf_counter() - started[0]
-        own = [f for f in frames if "/selfcal/" in f.filename]
-        key = f"stuck in C code under {_frame_text((own or frames)[-1])}"
-        failure = Failure(surface, "hang", key, f"no return after {args.timeout + Runner.GRACE_S:g} s; the run "
-                          f"stopped here (case {stats.cases + 1} of {surface})",
-                          [_frame_text(f) + "\n      " + (f.line or "") for f in frames[-3:]],
-                          _quote_args(arguments), {}, [], args=list(arguments))
-        folder = (harness.artifacts or work / "failures") / f"{len(harness.failures) + 1:03d}-{surface}-hang"
-        shutil.copytree(harness.case_dir, folder / "inputs", symlinks=True, dirs_exist_ok=True)
-        failure.folder = str(folder)
-        harness.failures[(surface, "hang", key)] = failure
-        print(f"  [{surface}] HANG: {key}; ending the run", file=sys.__stderr__, flush=True)
-        finish(harness, args, work)
-    return handle
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -2058,14 +2138,12 @@ def main(argv: list[str] | None = None) -> int:
             report_start.append(time.perf_counter() - start)
     harness.run_case = timed_run_case
 
-    started = [time.perf_counter()]
-    runner.on_hang = hang_handler(harness, args, work, started)
     for name in args.surface or SURFACES:
         seconds = args.max_seconds if args.max_seconds is not None else DEFAULT_SECONDS.get(name)
         print(f"surface {name}: up to {args.cases} cases" + (f" or {seconds:g} s" if seconds else ""), file=sys.stderr)
         rng = np.random.default_rng([args.seed, SURFACES.index(name)])
-        started[0] = time.perf_counter()
         harness.surface(name, generators[name], args.cases, seconds, rng)
+        harness.write_json(args, partial=True)  # what a run that dies later would otherwise lose
 
     finish(harness, args, work)
     return 1 if harness.failures else 0
