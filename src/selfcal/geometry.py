@@ -2,9 +2,11 @@
 
 Every transform is a 4x4 homogeneous matrix named ``T_<to>_<from>``: ``p_to = T_to_from @ p_from``, so
 compositions cancel (``T_base_camera = T_base_flange @ T_flange_camera``). Stacks are ``(N, 4, 4)``.
-All rotation conversions go through :mod:`scipy.spatial.transform`, imported where it is used (it takes 0.4 s,
-more than ``selfcal export`` needs in all); ``docs/conventions.md`` maps each pose convention to the vendors and
-tools that use it.
+The conversions between rotation matrices, rotation vectors and quaternions are written here, vectorised (the
+same formulas as :mod:`scipy.spatial.transform`, which ``tests/core/test_geometry.py`` checks them against):
+importing scipy.spatial takes 0.45 s, longer than the import of everything else ``selfcal solve`` needs
+(docs/benchmarks.md, the CLI start). Euler angles still go through scipy, imported where they are used.
+``docs/conventions.md`` maps each pose convention to the vendors and tools that use it.
 """
 
 from __future__ import annotations
@@ -13,14 +15,9 @@ import re
 import warnings
 from dataclasses import dataclass
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from selfcal.errors import InputError, InputWarning
-
-if TYPE_CHECKING:
-    from scipy.spatial.transform import Rotation
 
 #: Vendor pose formats and the generic convention each one is (see docs/conventions.md for sources).
 VENDOR_ALIASES: dict[str, str] = {
@@ -165,20 +162,77 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)``."""
-    from scipy.spatial.transform import Rotation
-
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues' formula)."""
     phi = np.asarray(phi, dtype=float)
-    return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
+    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, 2.0 * np.sin(safe / 2) ** 2 / safe**2)  # (1 - cos) / theta^2
+    W = skew_matrix(phi)
+    return np.eye(3) + a * W + b * (W @ W)
+
+
+def quaternions_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` ``(x, y, z, w)``, ``w >= 0``, of rotation matrices ``(..., 3, 3)``.
+
+    Of the four formulas, each one's by the largest of the trace and the diagonal (scipy's choice, stable for
+    any rotation, 180 degrees included); a matrix that is not quite a rotation gets the quaternion of a nearby one.
+    """
+    R = np.asarray(R, dtype=float)
+    trace = np.trace(R, axis1=-2, axis2=-1)
+    diagonal = np.diagonal(R, axis1=-2, axis2=-1)
+    choice = np.argmax(np.concatenate([diagonal, trace[..., None]], axis=-1), axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))
+    by_trace = choice == 3
+    q[by_trace] = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1],
+                            1.0 + trace], axis=-1)[by_trace]
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        rows = choice == i
+        part = np.empty(R.shape[:-2] + (4,))
+        part[..., i] = 1.0 - trace + 2.0 * R[..., i, i]
+        part[..., j] = R[..., j, i] + R[..., i, j]
+        part[..., k] = R[..., k, i] + R[..., i, k]
+        part[..., 3] = R[..., k, j] - R[..., j, k]
+        q[rows] = part[rows]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:] < 0, -q, q)
+
+
+def quaternion_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` ``(x, y, z, w)`` (normalised first)."""
+    q = np.asarray(q_xyzw, dtype=float)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` (radians, angle at most pi) of rotation matrices ``(..., 3, 3)``."""
+    q = quaternions_xyzw(R)
+    vector, w = q[..., :3], q[..., 3]
+    angle = 2.0 * np.arctan2(np.linalg.norm(vector, axis=-1), w)
+    small = angle <= 1e-3
+    safe = np.where(small, 1.0, angle)
+    scale = np.where(small, 2.0 + angle**2 / 12.0 + 7.0 * angle**4 / 2880.0, safe / np.sin(safe / 2))
+    return scale[..., None] * vector
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float | np.ndarray:
     """Geodesic angle of rotations ``(..., 3, 3)`` in degrees."""
-    from scipy.spatial.transform import Rotation
     rotation = np.asarray(rotation, dtype=float)
-    flat = rotation.reshape(-1, 3, 3)
-    angles = np.degrees(np.linalg.norm(Rotation.from_matrix(flat).as_rotvec(), axis=-1))
-    return float(angles[0]) if rotation.ndim == 2 else angles.reshape(rotation.shape[:-2])
+    angles = np.degrees(np.linalg.norm(log_so3(rotation), axis=-1))
+    return float(angles) if rotation.ndim == 2 else angles
+
+
+def nearest_rotation(matrix: np.ndarray) -> np.ndarray:
+    """The rotation ``(3, 3)`` nearest a matrix ``(3, 3)`` of positive determinant (Frobenius norm, by SVD)."""
+    U, _, Vt = np.linalg.svd(matrix)
+    return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
 def rotation_difference_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> float:
@@ -186,8 +240,8 @@ def rotation_difference_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> f
     return rotation_angle_deg(np.asarray(rotation_a).T @ np.asarray(rotation_b))
 
 
-def _checked_rotation_from_matrix(matrix: np.ndarray, repairs: list[float] | None) -> Rotation:
-    from scipy.spatial.transform import Rotation
+def _checked_rotation_from_matrix(matrix: np.ndarray, repairs: list[float] | None) -> np.ndarray:
+    """The rotation block of a written 4x4 pose, made exactly orthonormal (a non-rotation refused)."""
     R = matrix[:3, :3]
     if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
         raise InputError(f"the last row of a 4x4 pose must be [0, 0, 0, 1], got {matrix[3].tolist()}")
@@ -197,9 +251,9 @@ def _checked_rotation_from_matrix(matrix: np.ndarray, repairs: list[float] | Non
             f"the upper-left 3x3 block is not a rotation matrix (|R^T R - I| = {error:.2g}, "
             f"det = {np.linalg.det(R):.4g}); write a proper rotation, row-major"
         )
-    rotation = Rotation.from_matrix(R)  # the nearest rotation
+    rotation = nearest_rotation(R)
     if error > MATRIX_ORTHONORMALITY_TOLERANCE:
-        change = float(np.abs(rotation.as_matrix() - R).max())
+        change = float(np.abs(rotation - R).max())
         if repairs is None:
             warnings.warn(repaired_rotations_message(1, change), InputWarning, stacklevel=3)
         else:
@@ -285,7 +339,6 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
     if convention.kind != "matrix" and np.abs(values[3:]).max() > MAX_POSE_ANGLE:
         raise InputError(f"the pose's rotation part {values[3:].tolist()} has a value beyond {MAX_POSE_ANGLE:g}: "
                          "not an angle nor a quaternion; check the pose convention and the angle unit")
-    from scipy.spatial.transform import Rotation
     if convention.kind == "matrix":
         matrix = values.reshape(4, 4)
         rotation = _checked_rotation_from_matrix(matrix, repairs)
@@ -294,14 +347,15 @@ def pose_to_transform(values, convention: PoseConvention | str, *, degrees: bool
         translation = values[:3]
         rest = values[3:]
         if convention.kind in ("quat_wxyz", "quat_xyzw"):
-            rotation = Rotation.from_quat(
-                _checked_quaternion(rest), scalar_first=convention.kind == "quat_wxyz"
-            )
+            q = _checked_quaternion(rest)
+            rotation = quaternion_to_matrix(np.roll(q, -1) if convention.kind == "quat_wxyz" else q)
         elif convention.kind == "rotvec":
-            rotation = Rotation.from_rotvec(rest, degrees=degrees)
+            rotation = exp_so3(np.radians(rest) if degrees else rest)
         else:
-            rotation = Rotation.from_euler(convention.euler_seq, rest, degrees=degrees)
-    T = make_transform(rotation.as_matrix(), translation)
+            from scipy.spatial.transform import Rotation
+
+            rotation = Rotation.from_euler(convention.euler_seq, rest, degrees=degrees).as_matrix()
+    T = make_transform(rotation, translation)
     return invert_transform(T) if convention.inverse else T
 
 
@@ -321,35 +375,18 @@ def transform_to_pose(T: np.ndarray, convention: PoseConvention | str, *, degree
         rest = quaternion_xyzw(T[:3, :3])
         if convention.kind == "quat_wxyz":
             rest = np.roll(rest, 1)
+    elif convention.kind == "rotvec":
+        rest = log_so3(T[:3, :3])
+        rest = np.degrees(rest) if degrees else rest
     else:
         from scipy.spatial.transform import Rotation
 
-        rotation = Rotation.from_matrix(T[:3, :3])
-        if convention.kind == "rotvec":
-            rest = rotation.as_rotvec(degrees=degrees)
-        else:
-            rest = rotation.as_euler(convention.euler_seq, degrees=degrees)
+        rest = Rotation.from_matrix(T[:3, :3]).as_euler(convention.euler_seq, degrees=degrees)
     return [*T[:3, 3].tolist(), *np.asarray(rest).tolist()]
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
-    """The unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix ``(3, 3)``.
-
-    The same branch-by-largest-element formula as scipy's ``Rotation.from_matrix(R).as_quat(canonical=True)``
-    (``tests/core/test_geometry.py`` checks the two agree), written here because the ROS exports need nothing
-    else of scipy.spatial, which takes longer to import than ``selfcal export`` takes in all.
-    """
-    R = np.asarray(R, dtype=float)
-    trace = np.trace(R)
-    choice = int(np.argmax([R[0, 0], R[1, 1], R[2, 2], trace]))
-    q = np.empty(4)
-    if choice == 3:
-        q[:] = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1], 1.0 + trace
-    else:
-        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
-        q[i] = 1.0 - trace + 2.0 * R[i, i]
-        q[j] = R[j, i] + R[i, j]
-        q[k] = R[k, i] + R[i, k]
-        q[3] = R[k, j] - R[j, k]
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 or (q[3] == 0 and q[np.flatnonzero(q)[0]] < 0) else q
+    """The unit quaternion ``(x, y, z, w)`` of a rotation matrix ``(3, 3)``, canonical as scipy's
+    ``as_quat(canonical=True)``: ``w >= 0``, and at ``w == 0`` the first non-zero component positive."""
+    q = quaternions_xyzw(R)
+    return -q if q[3] == 0 and q[np.flatnonzero(q)[0]] < 0 else q

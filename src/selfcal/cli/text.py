@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from selfcal.camera import Intrinsics
-from selfcal.geometry import invert_transform, rotation_difference_deg, transform_to_pose
+from selfcal.geometry import invert_transform, log_so3, rotation_difference_deg, transform_to_pose
 from selfcal.fit_report import Prediction
 from selfcal.result import Calibration
 
@@ -13,8 +13,7 @@ _INTRINSICS = ("fu", "fv", "skew", "u0", "v0")
 
 
 def _rotvec_deg(T: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-    return Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
+    return np.degrees(log_so3(T[:3, :3]))
 
 
 def _numbers(values, width: int = 12, digits: int = 4) -> str:

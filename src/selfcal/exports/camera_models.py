@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from selfcal.exports.common import (ExportOptions, mount_words, comment_block, describe, hand_eye, numbers, require_image_size,
                                     require_no_skew)
-from selfcal.geometry import invert_transform
+from selfcal.geometry import invert_transform, log_so3
 from selfcal.result import Calibration
 
 
@@ -29,12 +29,11 @@ def kalibr(calibration: Calibration, options: ExportOptions) -> str:
 
 def mrcal(calibration: Calibration, options: ExportOptions) -> str:
     width, height = require_image_size(calibration, "mrcal")
-    from scipy.spatial.transform import Rotation
 
     require_no_skew(calibration, "mrcal's LENSMODEL_OPENCV4")
     i = calibration.intrinsics
     T_camera_parent = invert_transform(hand_eye(calibration, options))
-    rt = [*Rotation.from_matrix(T_camera_parent[:3, :3]).as_rotvec(), *T_camera_parent[:3, 3]]
+    rt = [*log_so3(T_camera_parent[:3, :3]), *T_camera_parent[:3, 3]]
     notes = describe(calibration, options) + [
         f"extrinsics: rt_cam_ref, the reference frame being {options.parent_frame} ({mount_words(calibration)}), metres"]
     return (comment_block(notes) + "{\n    'lensmodel': 'LENSMODEL_OPENCV4',\n"

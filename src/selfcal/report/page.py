@@ -5,9 +5,8 @@ from __future__ import annotations
 import html
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from selfcal.geometry import transform_to_pose
+from selfcal.geometry import log_so3, transform_to_pose
 from selfcal.report.observations import Observations
 from selfcal.result import Calibration, Verdict
 from selfcal.session import Session
@@ -72,7 +71,7 @@ def _parameters(calibration: Calibration, unit: str) -> str:
     for axis, value in zip("xyz", T[:3, 3]):
         rows.append([f"hand-eye translation {axis} ({mount} axes)", _g(value, 7), _g(std.get(f"translation_{axis}"), 3),
                      unit])
-    rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec(degrees=True)
+    rotvec = np.degrees(log_so3(T[:3, :3]))
     for axis, value in zip("xyz", rotvec):
         rows.append([f"hand-eye rotation vector {axis}", _g(value, 7), "", "deg"])
     for axis in "xyz":  # the rotation's uncertainty is about the camera's axes, not per rotation-vector component

@@ -30,11 +30,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from selfcal.camera import (COEFFICIENT_NAMES, Distortion, DistortionModel, distort_normalized, distortion_jacobian,
                             normalized_to_pixels)
-from selfcal.geometry import exp_so3, left_jacobian, make_transform, skew_matrix
+from selfcal.geometry import exp_so3, left_jacobian, log_so3, make_transform, skew_matrix
 from selfcal.noise import NoiseModel
 from selfcal.session import Setup
 
@@ -226,7 +225,7 @@ class ReprojectionModel:
         x[self.s_intrinsics] = [intrinsics[n] for n in self.spec.intrinsic_names]
         x[self.s_distortion] = [getattr(distortion, n) for n in self.spec.distortion_names]
         if self.spec.free_mount:
-            x[self.s_rotation] = Rotation.from_matrix(self.R_mount_camera0.T @ T_mount_camera[:3, :3]).as_rotvec()
+            x[self.s_rotation] = log_so3(self.R_mount_camera0.T @ T_mount_camera[:3, :3])
             x[self.s_translation] = T_mount_camera[:3, 3]
         x[self.s_points] = np.asarray(points_scene, dtype=float).ravel()
         if self.spec.robot_noise and pose_corrections is not None:

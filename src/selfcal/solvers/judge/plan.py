@@ -19,10 +19,9 @@ The camera-axis checks need the camera's orientation on the flange, so they use 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from selfcal.errors import DegenerateError
-from selfcal.geometry import rotation_angle_deg
+from selfcal.geometry import log_so3, rotation_angle_deg
 from selfcal.motions import Motion, MotionKind, MotionPlan, Tolerances
 from selfcal.result import Calibration, CalibrationWarning, Uncertainty, WarningKind, listed
 from selfcal.session import Session
@@ -66,7 +65,7 @@ AXES_COMPARED = 1000
 
 def _widest_axis_angle_deg(rotating: list[Motion]) -> float:
     """The largest angle between two rotation axes (as lines, so at most 90 degrees)."""
-    axes = Rotation.from_matrix(np.array([m.R for m in rotating])).as_rotvec()
+    axes = log_so3(np.array([m.R for m in rotating]))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     if len(axes) > AXES_COMPARED:  # the widest pair lies among the axes farthest from the dominant line
         dominant = np.linalg.eigh(axes.T @ axes)[1][:, -1]

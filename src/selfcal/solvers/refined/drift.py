@@ -19,10 +19,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 from scipy.special import chdtrc  # the chi-square survival function, without scipy.stats (0.5 s to import)
 
 from selfcal.errors import DegenerateError, InputError
+from selfcal.geometry import log_so3
 from selfcal.fit_report import Prediction, StartKind, StartReport
 from selfcal.noise import NoiseModel
 from selfcal.result import Calibration
@@ -181,7 +181,7 @@ def check_drift(calibration: Calibration, session: Session, *, pixel_noise_px: f
     scale = np.r_[np.full(3, np.degrees(1.0)), np.ones(3)]
     covariance = C * np.outer(scale, scale)  # deg, length
     change = T_now[:3, 3] - T[:3, 3]
-    turn = Rotation.from_matrix(T[:3, :3].T @ T_now[:3, :3]).as_rotvec(degrees=True)  # about the camera axes
+    turn = np.degrees(log_so3(T[:3, :3].T @ T_now[:3, :3]))  # about the camera axes
     prediction = cross_validate(kept, session)
     expected = None if calibration.prediction is None else calibration.prediction.rms_px
     moved, lens_changed = p_value < ALPHA, lens_p_value < ALPHA
