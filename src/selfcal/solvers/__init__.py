@@ -100,8 +100,9 @@ def _calibrate(session: Session, method: Method, options: Options) -> Calibratio
         bias = _linear_bias(session, plan, calibration, options)
         if bias:
             verdict, reasons = Verdict.POOR, [bias]
-    if verdict == Verdict.FAILED:  # a wrong reading of the poses is named, not absorbed
-        reading = diagnose(session, options.tolerances)
+    if verdict == Verdict.FAILED:  # a wrong reading of the poses is named, not absorbed (a failed calibration
+        # is as good as refused: a reading that calibrates where the session's own does not is named too)
+        reading = diagnose(session, options.tolerances, refused=True)
         if reading:
             reasons.append(reading)
     return replace(calibration, warnings=(*calibration.warnings, *warnings), verdict=verdict,

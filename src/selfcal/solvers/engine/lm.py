@@ -46,6 +46,9 @@ class LMResult:
     normal: Any
 
 
+# A trial step from a start far off (a prior focal length of 5 px) can overflow; its cost is then not finite and
+# the step is refused, so numpy's overflow warning says nothing the loop does not handle.
+@np.errstate(over="ignore", invalid="ignore")
 def levenberg_marquardt(fun, normal_equations, x0: np.ndarray, *, cost=None, max_iterations: int = 200,
                         xtol: float = 1e-12, gtol: float = 1e-12, ftol: float = 1e-12) -> LMResult:
     """Minimise ``cost(fun(x))`` (default ``0.5 |fun(x)|^2``) from ``x0``.

@@ -61,6 +61,7 @@ class HeldOut:
     distance: np.ndarray
 
 
+@np.errstate(over="ignore")  # an absurd calibration (a fold fitted from a far-off start) predicts at infinity
 def held_out(K: np.ndarray, distortion: Distortion, T_mount_camera: np.ndarray, points_scene: np.ndarray,
              observations: Observations, rows: np.ndarray, setup) -> HeldOut:
     """Predict observations ``rows`` from their recorded poses with a calibration and located points ``(N, 3)``

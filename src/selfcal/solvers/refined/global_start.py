@@ -46,6 +46,9 @@ SCREEN_ITERATIONS, FINALISTS = 8, 6
 FINALIST_ROBOT_NOISE = (0.5, 0.05)
 #: The finalists' pre-fit: a Huber loss at this many pixels (natural-feature tracks carry wrong matches).
 HUBER_PX = 3.0
+#: A candidate is screened only when at least this share of the observations triangulate in front of its camera
+#: (a camera looking away from the points, most of the 24 orientations, is no start).
+SCREEN_IN_FRONT = 0.5
 #: A distinct optimum whose RMS is below this many times the winner's makes the start ambiguous.
 AMBIGUOUS_GAP = 2.0
 #: A pre-fit is kept only with a horizontal field of view in this range (deg) and the principal point in the
@@ -112,13 +115,26 @@ def _plausible(K: np.ndarray, width: float, height: float) -> bool:
             and 0 <= K[0, 2] <= width and 0 <= K[1, 2] <= height)
 
 
+def _share_in_front(T_scene_camera: np.ndarray, points: np.ndarray, points_px: np.ndarray) -> float:
+    """The share of the observations ``(S, N, 2)`` whose triangulated point ``(N, 3)`` lies in front of the camera
+    ``(S, 4, 4)`` of its station."""
+    T_camera_scene = np.linalg.inv(T_scene_camera)
+    depth = np.einsum("sj,nj->sn", T_camera_scene[:, 2, :3], points) + T_camera_scene[:, 2, 3][:, None]
+    seen = np.all(np.isfinite(points_px), axis=-1)
+    return float(np.mean(depth[seen] > 0))
+
+
 def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_mount_camera: np.ndarray,
-            iterations: int, size: tuple[float, float], robust: bool = False):
-    """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start or
-    ends at an implausible camera."""
+            iterations: int, size: tuple[float, float], robust: bool = False, in_front: float | None = None):
+    """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start, when
+    fewer than ``in_front`` of the observations triangulate in front of the camera, or when it ends at an
+    implausible camera."""
     T_scene_mount = scene_mount_poses(model.obs.T_base_flange, model.spec.setup)
-    points = triangulate_points(K, np.zeros(4), T_scene_mount @ T_mount_camera, points_px)
+    T_scene_camera = T_scene_mount @ T_mount_camera
+    points = triangulate_points(K, np.zeros(4), T_scene_camera, points_px)
     if not np.all(np.isfinite(points)):
+        return None
+    if in_front is not None and _share_in_front(T_scene_camera, points, points_px) < in_front:
         return None
     x0 = model.pack(K, Distortion(), T_mount_camera, points)
     loss = Loss.HUBER if robust else Loss.LINEAR  # the robust cost is scipy's, comparable across starts
@@ -160,7 +176,7 @@ def global_start(session: Session) -> GlobalStart:
     screened = []
     for K, T in starts:
         model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, setup=session.setup), observations, T[:3, :3])
-        result = _prefit(model, points_px, K, T, SCREEN_ITERATIONS, (width, height))
+        result = _prefit(model, points_px, K, T, SCREEN_ITERATIONS, (width, height), in_front=SCREEN_IN_FRONT)
         if result is not None:
             screened.append((result[0], model, result[1]))
     if not screened:

@@ -100,7 +100,7 @@ def with_poses(session: Session, T_base_flange: np.ndarray) -> Session:
 def diagnose(session: Session, tolerances: Tolerances = Tolerances(), *, refused: bool = False) -> str | None:
     """The reading of the poses that fits :data:`BETTER` times better than the session's own, said in one phrase, or
     None when none does (or, the session calibrated but not from the linear method, when the two cannot be
-    compared); ``refused``: the session's own calibration was refused."""
+    compared); ``refused``: the session's own calibration was refused or failed."""
     own = _quality(session, tolerances)
     if not np.isfinite(own) and not refused:
         return None
