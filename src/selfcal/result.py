@@ -61,6 +61,7 @@ class WarningKind(StrEnum):
     PLAN = "plan"  # a questionable motion plan, with the accuracy the plan is predicted to reach
     OUTLIER = "outlier"  # an observation that fails the outlier test (left out, or left over)
     STRUCTURE = "residual-structure"  # structure in the residuals that modelling it predicted no better
+    LENS = "lens-sensitivity"  # an equally predictive lens model that moves the parameters beyond their errors
     UNKNOWN = "unknown"  # read from a result file of selfcal 0.1, which wrote no warning kinds
 
 

@@ -87,3 +87,26 @@ def test_the_text_report_says_which_model_was_chosen(tmp_path):
     code, stdout, stderr = run_cli("solve", tmp_path / "s.json", "--pixel-noise", "0.2")
     assert code == 0, stderr
     assert "settings chosen by held-out prediction (cross-validation by station): k1 with" in stdout
+
+
+def test_an_equally_predictive_lens_that_moves_the_calibration_is_named():
+    """Truth k1 -0.173, k2 0.025 at 0.5 px: k1 alone predicts held-out stations as well as k1k2 and is chosen, yet
+    v0 lies 2.7 and the hand-eye rotation 2.3 of its standard errors from the truth. The warning names the other
+    model and how far it moves them; with k1 alone as the truth, the same world gets no such warning."""
+    import dataclasses
+
+    from selfcal.result import WarningKind
+
+    def calibrated(distortion):
+        rng = np.random.default_rng(3)
+        world = dataclasses.replace(random_world(rng, n_points=20, n_translations=3), distortion=distortion)
+        return world, calibrate(world.to_session(rng=rng, image_noise_px=0.5), "refined", pixel_noise_px=0.5)
+
+    world, calibration = calibrated({"k1": -0.173, "k2": 0.025})
+    assert calibration.fit.distortion == "k1"
+    assert abs(calibration.intrinsics.v0 - world.K[1, 2]) > 2 * calibration.uncertainty.std["v0"]
+    warning = next(w.message for w in calibration.warnings if w.kind == WarningKind.LENS)
+    assert warning.startswith("the chosen k1 with exact poses and k1k2 with ") and "v0 by" in warning
+    assert "--distortion" in warning
+    _, calibration = calibrated({"k1": -0.173})
+    assert not any(w.kind == WarningKind.LENS for w in calibration.warnings)

@@ -15,7 +15,11 @@ pre-screen.
 
 from __future__ import annotations
 
+import numpy as np
+
 from selfcal.fit_report import Candidate, Choice, Prediction
+from selfcal.geometry import rotation_difference_deg
+from selfcal.result import CalibrationWarning, Uncertainty, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.options import FOLDS
 from selfcal.solvers.refined.crossval import cross_validate
@@ -41,3 +45,49 @@ def choose(session: Session, fits: list[Fit], estimated: list[bool], folds: int 
     best = min(candidates, key=lambda c: c.rms_px)
     chosen = next(i for i in order if candidates[i].rms_px <= best.rms_px + best.rms_px_std)
     return Choice(tuple(candidates[i] for i in order), order.index(chosen)), chosen, predictions
+
+
+#: Standard errors (of the chosen fit) by which an equally predictive richer lens model must move a parameter for
+#: the choice to be named as uncertain.
+LENS_SENSITIVITY = 1.0
+
+
+def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: list[bool], chosen: int,
+                     uncertainty: Uncertainty | None, length_unit: str) -> tuple[CalibrationWarning, ...]:
+    """A warning when a candidate with a richer lens model than the chosen one predicts held-out stations within one
+    standard error of the best as well, yet puts the intrinsics or the hand-eye transform more than
+    :data:`LENS_SENSITIVITY` of the chosen fit's standard errors away: held-out prediction cannot tell the two apart,
+    so the parameters depend on a choice the data do not make (the chosen fit's standard errors leave that out)."""
+    if uncertainty is None:
+        return ()
+    std = uncertainty.std
+    best = min(predictions, key=lambda p: p.rms_px)
+    model, x = fits[chosen].model, fits[chosen].x
+    K, T = model.K(x), model.T_mount_camera(x)
+    for j in sorted(range(len(fits)), key=lambda i: predictions[i].rms_px):
+        other = fits[j]
+        if (len(other.model.spec.distortion.names) <= len(model.spec.distortion.names)
+                or predictions[j].rms_px > best.rms_px + best.rms_px_std):
+            continue
+        K_other, T_other = other.model.K(other.x), other.model.T_mount_camera(other.x)
+        moved = [(name, abs(K_other[r, c] - K[r, c]), std[name], "px")
+                 for name, r, c in (("fu", 0, 0), ("fv", 1, 1), ("u0", 0, 2), ("v0", 1, 2))]
+        moved += [("the hand-eye rotation", rotation_difference_deg(T_other[:3, :3], T[:3, :3]),
+                   uncertainty.rotation_std_deg, "deg"),
+                  ("the hand-eye translation", float(np.linalg.norm(T_other[:3, 3] - T[:3, 3])),
+                   uncertainty.translation_std, length_unit)]
+        far = [f"{name} by {value:.3g} {what} ({value / se:.1f} standard errors)" for name, value, se, what in moved
+               if value > LENS_SENSITIVITY * se]
+        if far:
+            return (CalibrationWarning(WarningKind.LENS, (
+                f"the chosen {_setting(fits[chosen], estimated[chosen])} and {_setting(other, estimated[j])} predict "
+                f"held-out stations alike ({predictions[chosen].rms_px:.3g} and {predictions[j].rms_px:.3g} px), but the "
+                f"second moves {', '.join(far)}: the stations do not separate the lens from the rest, and the standard "
+                "errors leave that choice out; add stations that bring the points near the image's edges and corners, "
+                "or state the lens model (--distortion)")),)
+    return ()
+
+
+def _setting(fitted: Fit, estimated: bool) -> str:
+    """A candidate's lens model and robot noise, as the choice's table names them."""
+    return Candidate(fitted.model.spec.distortion, fitted.noise.robot, estimated, 0.0, 0.0).describe()

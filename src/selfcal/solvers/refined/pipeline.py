@@ -35,9 +35,10 @@ from selfcal.result import Calibration, Method
 from selfcal.session import Session
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.options import AUTO_DISTORTION, Options, RefineOptions
-from selfcal.solvers.refined.choice import choose
+from selfcal.solvers.refined.choice import choose, lens_sensitivity
 from selfcal.solvers.refined.crossval import cross_validate
-from selfcal.solvers.refined.fit import Solved, downweighted_of, find_start, fit, refit, summarise, suspects_of
+from selfcal.solvers.refined.fit import (Solved, Start, downweighted_of, find_start, fit, refit, summarise,
+                                         suspects_of)
 from selfcal.solvers.refined.lens import choose_lens
 from selfcal.solvers.refined.noise import START_ROBOT_NOISE, estimate_noise
 from selfcal.solvers.refined.screening import Screening, impossible_observations, screen, without
@@ -58,16 +59,20 @@ def solve_refined(session: Session, plan: MotionPlan, options: Options = RefineO
     options = RefineOptions.of(options)
     impossible, warnings = impossible_observations(session) if screened else ([], ())
     session = without(session, impossible)
-    solved = _solve(session, plan, options)
+    start = find_start(session, plan, options.prior)  # 1
+    solved = _solve(session, plan, options, start)
     screening = Screening()
     if screened and options.loss == Loss.LINEAR:
-        solved, screening = screen(session, options, solved, lambda s, o: _solve(s, plan, o))
+        # the same session (a robust loss tried on it) keeps its start; one without observations starts anew,
+        # since a wrong observation may have spoilt the start
+        solved, screening = screen(session, options, solved,
+                                   lambda s, o: _solve(s, plan, o, start if s is session else None))
     screening = Screening((*impossible, *screening.outliers), warnings + screening.warnings)
     return _calibration(plan, solved, screening)
 
 
-def _solve(session: Session, plan: MotionPlan, options: RefineOptions) -> Solved:
-    """Stages 1-5 (the module docstring)."""
+def _solve(session: Session, plan: MotionPlan, options: RefineOptions, start: Start | None = None) -> Solved:
+    """Stages 1-5 (the module docstring), from ``start`` when given (stage 1 depends on the session alone)."""
     noise = options.noise
     stated = replace(noise, robot=START_ROBOT_NOISE) if noise.estimated else noise
 
@@ -75,7 +80,8 @@ def _solve(session: Session, plan: MotionPlan, options: RefineOptions) -> Solved
         return ModelSpec.of(weighted, session.length_unit, skew=options.skew, distortion=distortion,
                             setup=session.setup)
 
-    start = find_start(session, plan, options.prior)  # 1
+    if start is None:
+        start = find_start(session, plan, options.prior)  # 1
     lens = None
     if options.distortion == AUTO_DISTORTION:  # 3, over 2: the models the information criterion finds determined
         lens, chain = choose_lens(session, start, lambda model: spec(model, stated), stated)
@@ -115,6 +121,8 @@ def _solve(session: Session, plan: MotionPlan, options: RefineOptions) -> Solved
     if validated and len(fits) == 1:
         prediction = cross_validate(fitted, session, options.folds)
     summary = summarise(fitted, session)
+    if chosen is not None:
+        warnings += lens_sensitivity(fits, predictions, estimated, index, summary.uncertainty, session.length_unit)
     suspects = suspects_of(fitted, summary, session) if noise.loss == Loss.LINEAR else ()
     return Solved(session, fitted, summary, lens, estimate, suspects, warnings, prediction, choice)
 
