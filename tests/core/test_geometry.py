@@ -160,6 +160,31 @@ def test_quaternion_agrees_with_scipy():
         assert np.allclose(quaternion_xyzw(R), expected, atol=1e-12), R
 
 
+def test_the_rotation_conversions_agree_with_scipy():
+    """exp_so3, log_so3, the quaternion conversions and the nearest rotation are written here so that a solve starts
+    without scipy.spatial (docs/benchmarks.md, the CLI start); they must give scipy's answers, small angles, half
+    turns and nearly orthonormal matrices included."""
+    from selfcal.geometry import (exp_so3, log_so3, nearest_rotation, quaternion_to_matrix, quaternions_xyzw,
+                                  rotation_angle_deg)
+
+    R = special_rotations()
+    tiny = Rotation.from_rotvec(np.random.default_rng(1).normal(0, 1e-6, (50, 3))).as_matrix()
+    matrices = np.concatenate([R, tiny])
+    scipy = Rotation.from_matrix(matrices)
+    q = quaternions_xyzw(matrices)
+    assert np.all(q[:, 3] >= 0) and np.allclose(np.abs(np.sum(q * scipy.as_quat(), axis=1)), 1, atol=1e-12)
+    below_half_turn = scipy.magnitude() < np.pi - 1e-9  # a half turn's vector is either of two opposite ones
+    assert np.allclose(log_so3(matrices)[below_half_turn], scipy.as_rotvec()[below_half_turn], atol=1e-12)
+    assert np.allclose(exp_so3(log_so3(matrices)), matrices, atol=1e-12)
+    assert np.allclose(rotation_angle_deg(matrices), np.degrees(scipy.magnitude()), atol=1e-10)
+    phi = np.concatenate([np.random.default_rng(2).normal(0, 2, (200, 3)), scipy.as_rotvec()])
+    assert np.allclose(exp_so3(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
+    assert np.allclose(quaternion_to_matrix(scipy.as_quat()), matrices, atol=1e-14)
+    assert exp_so3(phi[:200].reshape(10, 20, 3)).shape == (10, 20, 3, 3)
+    noisy = R[3] + np.random.default_rng(3).normal(0, 1e-4, (3, 3))
+    assert np.allclose(nearest_rotation(noisy), Rotation.from_matrix(noisy).as_matrix(), atol=1e-12)
+
+
 def test_urdf_rpy_rebuilds_the_rotation_and_agrees_with_scipy():
     for R in special_rotations():
         T = np.eye(4)
