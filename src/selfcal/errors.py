@@ -32,3 +32,9 @@ def parse_choice(choices: type[StrEnum], value, what: str):
         return choices(value)
     except ValueError:
         raise InputError(f"unknown {what} {value!r}; use one of {', '.join(m.value for m in choices)}") from None
+
+
+def one_line(text: str) -> str:
+    """``text`` as one line of printable characters: every line break or other control character (YAML and
+    Python end a comment at \\n, \\r, U+0085, U+2028 and U+2029) written as its escape, e.g. ``\\n``."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,6 +96,17 @@ def test_numeric_options_refuse_nan_infinity_and_out_of_range(tmp_path, option):
 def test_usage_errors_are_one_line(arguments, message):
     code, _, err = run(*arguments)
     assert code == 2 and err.startswith("selfcal: error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["solve", "validate", "report", "export"])
+def test_a_file_name_with_a_line_break_is_named_on_one_line(tmp_path, command):
+    """A name holding a line break (or any control character) is printed as its escape: the error stays one
+    line, and nothing after the break can pass for another line of output."""
+    path = tmp_path / "a\nselfcal: ok\r.yaml"
+    path.write_text("x")
+    extra = {"export": ["--to", "ros-tf"], "report": ["--out", tmp_path / "r"]}.get(command, [])
+    code, _, err = run(command, path, *extra)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "a\\nselfcal: ok\\r.yaml" in err, err
 
 
 def test_an_unwritable_output_is_exit_2_naming_it(tmp_path):
@@ -220,3 +232,53 @@ def test_scene_points_kilometres_away_fail_the_verdict_with_a_unit_hint():
     far = dataclasses.replace(calibration, points_scene=calibration.points_base * 1e4)
     verdict, reasons = judge(far, pixel_noise_px=0.5)
     assert verdict == "failed" and any("km from the robot's base" in r and "units.length" in r for r in reasons)
+
+
+def test_every_command_refuses_to_write_over_its_inputs(tmp_path):
+    """An output that is one of the inputs (or another output) is refused before anything is written, whatever
+    path names it; the input is left as it was."""
+    from shutil import copy
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    poses = copy(examples / "images" / "poses.csv", tmp_path / "poses.csv")
+    session = tmp_path / "s.yaml"
+    assert run("simulate", "--scene", "rich", "--out", session)[0] == 0
+    code, out, _ = run("solve", session, "--json")
+    result = tmp_path / "s.result.json"
+    result.write_text(out)
+    before = {p: p.read_bytes() for p in (poses, session, result)}
+    plan = ["plan", "--intrinsics-guess", "800,600,400,280", "--image-size", "1000,1000", "--mount-guess", result,
+            "--points-camera", "200,200,500;-200,-200,500", "--reference-pose", "xyz_euler_xyz:600,0,800,180,0,90"]
+    cases = {
+        "extract": (["extract", "--images", str(examples / "images" / "*.jpg"), "--poses", poses, "--pose-format",
+                     "csv:xyz_quat_wxyz", "--units", "mm", "--detector", "circles", "--out", tmp_path / "." / "poses.csv"],
+                    "that is the input"),
+        "simulate --plan": (["simulate", "--plan", session, "--out", session], "that is the input"),
+        "simulate --truth": (["simulate", "--out", tmp_path / "x.yaml", "--truth", tmp_path / "x.yaml"],
+                             "that is the input or the session"),
+        "plan --mount-guess": ([*plan, "--out", result], "that is the input"),
+        "plan --csv": ([*plan, "--out", tmp_path / "p.yaml", "--csv", tmp_path / "p.yaml"], "that is the --csv file"),
+        "export": (["export", result, "--to", "ros-tf", "--out", result], "that is the input"),
+    }
+    for name, (arguments, message) in cases.items():
+        code, _, err = run(*arguments)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, (name, err)
+    assert {p: p.read_bytes() for p in before} == before
+    (tmp_path / "loop1").symlink_to(tmp_path / "loop2")
+    (tmp_path / "loop2").symlink_to(tmp_path / "loop1")
+    code, _, err = run("export", result, "--to", "ros-tf", "--out", tmp_path / "loop1")
+    assert code == 2 and "cannot resolve the path" in err, err
+
+
+def test_names_that_are_not_utf8_or_start_with_a_dash_are_handled(tmp_path):
+    """A file name with bytes that are not UTF-8 is printed with escapes (not an encoding error after the work is
+    done); a session named -x.yaml is named in the error with the fix."""
+    import subprocess
+    import sys
+
+    code, out, err = run("simulate", "--scene", "rich", "--out", tmp_path / "\udcff.yaml")
+    assert code == 0 and "\\udcff.yaml" in out, err
+    (tmp_path / "-x.yaml").write_bytes((tmp_path / "\udcff.yaml").read_bytes())
+    done = subprocess.run([sys.executable, "-m", "selfcal", "solve", "-x.yaml"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)
+    assert done.returncode == 2 and "'-x.yaml' is a file whose name starts with '-': write ./-x.yaml" in done.stderr

@@ -84,3 +84,14 @@ def test_ros_names_pass_and_the_printed_commands_split_into_the_expected_argumen
     assert words[words.index("--frame-id") + 1] == "ur/tool0"
     assert words[words.index("--child-frame-id") + 1] == "camera_color_optical_frame"
     assert len(words) == 4 + 4 + 14
+
+
+@pytest.mark.parametrize("name", ["No", "yes", "on", "OFF", "y", "null", "True"])
+@pytest.mark.parametrize("format_name", ["ros-tf", "ros-camera-info", "easy-handeye"])
+def test_a_ros_name_that_yaml_reads_as_a_boolean_or_null_stays_text(format_name, name):
+    """ROS's rules allow the words YAML 1.1 and yaml-cpp read as booleans or null: every YAML export quotes them."""
+    options = ExportOptions(parent=name, child="camera", camera_name=name)
+    data = yaml.safe_load(export(make_calibration(), format_name, options))
+    found = {"ros-tf": lambda: data["header"]["frame_id"], "ros-camera-info": lambda: data["camera_name"],
+             "easy-handeye": lambda: data["parameters"]["robot_effector_frame"]}[format_name]()
+    assert found == name

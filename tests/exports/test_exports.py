@@ -410,6 +410,9 @@ def test_export_command_writes_ros2_and_opencv_from_solve_json(tmp_path):
     target = tmp_path / "camera.yaml"
     assert run_cli("export", result, "--to", "opencv-yaml", "--out", target)[0] == 0
     assert "camera_matrix: !!opencv-matrix" in target.read_text()
+    for name in ("--units", "--length-unit"):  # --units as in extract, plan and simulate; the old name still works
+        code, out, err = run_cli("export", result, "--to", "opencv-yaml", name, "m")
+        assert code == 0 and 'length_unit: "m"' in out, (name, err)
 
 
 @pytest.mark.parametrize("arguments, message", [

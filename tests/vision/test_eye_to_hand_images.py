@@ -33,7 +33,7 @@ def test_rendered_marks_on_a_gripper_extract_and_solve_near_the_truth(tmp_path, 
     assert "21 stations, 8 points" in out
     seen = out.split("points, ")[1].split(" of ")[0]
     assert int(seen) >= 150  # of 168 observations
-    code, out, err = run_cli("solve", "extracted.yaml", "--json", "--pixel-noise", "0.2")
+    code, out, err = run_cli("solve", "gripper-extracted.yaml", "--json", "--pixel-noise", "0.2")
     assert code == 0, err
     result = json.loads(out)
     assert result["setup"] == "eye-to-hand" and result["verdict"] == "good", result["verdict_reasons"]

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import importlib
 import os
+import re
 import sys
 import warnings
 
 import click
 
-from selfcal.errors import InputWarning, SelfcalError
+from selfcal.errors import InputWarning, SelfcalError, one_line
 
 INPUT_ERROR_EXIT = 2
 FAILED_VERDICT_EXIT = 1
@@ -32,13 +33,13 @@ class CommandError(click.ClickException):
     exit_code = INPUT_ERROR_EXIT
 
     def show(self, file=None):
-        click.echo(f"selfcal: error: {self.format_message()}", err=True)
+        click.echo(f"selfcal: error: {one_line(self.format_message())}", err=True)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """selfcal's own warnings as one line on stderr; anything else as Python shows it."""
     if issubclass(category, InputWarning):
-        click.echo(f"selfcal: warning: {message}", err=True)
+        click.echo(f"selfcal: warning: {one_line(message)}", err=True)
     else:
         _python_show_warning(message, category, filename, lineno, file, line)
 
@@ -79,6 +80,9 @@ class _Group(click.Group):
             formatter.write_dl(list(COMMANDS.items()))
 
     def invoke(self, ctx):
+        for stream in (sys.stdout, sys.stderr):  # a file name that is not UTF-8 (or not the terminal's encoding) is
+            if hasattr(stream, "reconfigure"):  # printed with escapes, never an encoding error after the work is done
+                stream.reconfigure(errors="backslashreplace")
         try:
             with warnings.catch_warnings():
                 warnings.showwarning = _show_warning
@@ -88,11 +92,20 @@ class _Group(click.Group):
             raise CommandError(str(error)) from None
         except click.UsageError as error:  # one line, as every error (click's own is usage, hint and error)
             command = f"selfcal {ctx.invoked_subcommand}" if ctx.invoked_subcommand else "selfcal"
-            hint = ""
-            if "unexpected extra argument" in error.format_message():  # the shell expanded an unquoted glob
+            message, hint = error.format_message(), ""
+            extra = re.fullmatch(r"Got unexpected extra arguments? \((.*)\)", message, re.S)
+            if extra:  # most often the shell expanded an unquoted glob into hundreds of names
+                names = extra.group(1).split(" ")
+                shown = " ".join(names) if len(names) <= 3 else f"{names[0]} {names[1]} ... {names[-1]}"
+                message = f"got {len(names)} unexpected extra argument{'s' * (len(names) > 1)} ({shown})"
                 hint = ("; if the shell expanded a glob, quote it so that selfcal does: --images 'cell/*.png', "
                         "--poses 'poses/*.yaml'")
-            raise CommandError(f"{error.format_message()}{hint} (see '{command} --help')") from None
+            if isinstance(error, click.NoSuchOption):  # a file named -x.yaml reads as options
+                files = [a for a in sys.argv[1:] if a.startswith(error.option_name) and os.path.isfile(a)]
+                if files:
+                    hint = (f"; {files[0]!r} is a file whose name starts with '-': write ./{files[0]}, or put -- "
+                            "before the file names")
+            raise CommandError(f"{message.rstrip('.') if hint else message}{hint} (see '{command} --help')") from None
         except OSError as error:  # a path that cannot be read or written (a figure, an image, a folder)
             if error.filename is None:
                 raise
@@ -122,6 +135,6 @@ def main() -> None:
     except Exception as error:  # noqa: BLE001 - the last line of defence of a command-line tool
         if os.environ.get("SELFCAL_DEBUG"):
             raise
-        click.echo(f"selfcal: internal error: {type(error).__name__}: {error} "
+        click.echo(f"selfcal: internal error: {type(error).__name__}: {one_line(error)} "
                    "(run with SELFCAL_DEBUG=1 for the traceback, and please report it)", err=True)
         sys.exit(INTERNAL_ERROR_EXIT)

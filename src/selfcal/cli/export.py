@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from selfcal.errors import InputError
+from selfcal.errors import InputError, one_line
 from selfcal.exports import FORMATS, ExportOptions, export as export_text, format_names, writer_for
 from selfcal.io.output import refuse_overwriting_inputs, write_text
 from selfcal.io.result_file import load_result
@@ -31,7 +31,7 @@ _FORMAT_HELP = "; ".join(f"{name}: {description}" for name, (_, description) in 
                    "(z forward, x right, y down).")
 @click.option("--camera-name", default="camera", show_default=True,
               help="Camera name (ros-camera-info) and topic namespace (kalibr).")
-@click.option("--length-unit", type=click.Choice(["mm", "m"]), default=None,
+@click.option("--units", "--length-unit", "length_unit", type=click.Choice(["mm", "m"]), default=None,
               help="opencv-yaml and pose: lengths in this unit [default: the result's]; the ROS formats, kalibr "
                    "and mrcal are in metres.")
 @click.option("--force", is_flag=True, help="Export a calibration whose verdict is failed.")
@@ -45,7 +45,7 @@ def export(result, format_name, out, parent, child, mount_frame, camera_name, le
       selfcal solve cell.yaml --json > cell.result.json
       selfcal export cell.result.json --to ros-tf --parent tool0 --child camera_color_optical_frame
       selfcal export cell.result.json --to opencv-yaml --out camera.yaml
-      selfcal export cell.result.json --to pose:kuka_abc --length-unit mm
+      selfcal export cell.result.json --to pose:kuka_abc --units mm
     """
     options = ExportOptions(parent=parent, child=child, mount_frame=mount_frame, camera_name=camera_name,
                             length_unit=length_unit, force=force)
@@ -58,8 +58,8 @@ def export(result, format_name, out, parent, child, mount_frame, camera_name, le
     except InputError as error:
         raise InputError(f"{result}: {error}") from None
     if calibration.verdict == Verdict.POOR:
-        click.echo(f"selfcal: note: {result}: the calibration's verdict is poor "
-                   f"({'; '.join(calibration.verdict_reasons)}); exported, and said so in the file", err=True)
+        click.echo(one_line(f"selfcal: note: {result}: the calibration's verdict is poor "
+                            f"({'; '.join(calibration.verdict_reasons)}); exported, and said so in the file"), err=True)
     if out == "-":
         click.echo(text, nl=False)
         return

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from glob import glob
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import numpy as np
 
 from selfcal.cli.options import POSITIVE, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
-from selfcal.io.output import swap_in
+from selfcal.io.output import refuse_overwriting_inputs, swap_in
 from selfcal.io.pose_files import pair_images_with_poses, pair_list_with_poses
 from selfcal.io.session_file import write_session
 from selfcal.parallel import available_cores
@@ -51,8 +52,8 @@ NOTES_SHOWN = 20
               help="Angle unit of CSV poses with Euler angles or rotation vectors.")
 @click.option("--detector", required=True, metavar="D",
               help="features (natural scene points), circles, crosses, template, chessboard:COLSxROWS, "
-                   "charuco:COLSxROWS:SQUARE_MM:DICT[:MARKER_MM][:legacy], circlegrid:COLSxROWS (dots, dark or bright), "
-                   "aruco:DICT or apriltag:FAMILY "
+                   "charuco:COLSxROWS:SQUARE_MM:DICT (then :MARKER_MM, :legacy or both), circlegrid:COLSxROWS "
+                   "(dots, dark or bright), aruco:DICT or apriltag:FAMILY "
                    "(marker corners, id 4 * marker + corner; Kalibr's AprilGrid is apriltag:36h11).")
 @click.option("--points", default=None, metavar="SPEC",
               help="auto:N, board or marker corner ids (0,475) or pixel seeds in the reference image (u,v;u,v) "
@@ -95,6 +96,7 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     from selfcal.vision.overlays import write_overlays
 
     staging, pairing = None, None
+    refuse_overwriting_inputs(out, [bag, pair_list, mask, *_pose_files(poses_source)])
     if bag is not None:
         images, poses, format_unit, staging = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary,
                                                         max_speed, tf_tolerance, pair_list, image_glob, poses_source,
@@ -119,6 +121,8 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     length_unit = units or format_unit
     if length_unit is None:
         raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
+    if staging is None:
+        refuse_overwriting_inputs(out, images, what="the image")
     try:
         prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
         extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
@@ -144,6 +148,13 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     if overlays:
         written = write_overlays(overlays, [load_gray(p) for p in images], extraction)
         click.echo(f"overlays: {len(written)} images in {overlays}")
+
+
+def _pose_files(source: str | None) -> list[str]:
+    """The files ``--poses`` names: one file, or a glob's matches."""
+    if source is None:
+        return []
+    return sorted(glob(source)) if any(c in source for c in "*?[") else [source]
 
 
 def _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary, max_speed, tf_tolerance, pair_list,

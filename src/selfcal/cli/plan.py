@@ -27,7 +27,7 @@ from selfcal.solvers import calibrate
 from selfcal.solvers.engine.model import ModelSpec
 from selfcal.solvers.options import PIXEL_NOISE_PX
 from selfcal.units import length_to_mm, mm_to_length
-from selfcal.io.output import write_text
+from selfcal.io.output import refuse_overwriting_inputs, write_text
 
 #: Parameters printed, with their unit.
 #: The flange's largest displacement from the reference pose when --max-translation is not given.
@@ -205,6 +205,9 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
         return
     if out is None:
         raise InputError("--out: say where to write the plan (or give --check SESSION)")
+    refuse_overwriting_inputs(out, [csv_path], what="the --csv file")
+    for option, path in (("--out", out), ("--csv", csv_path)):
+        refuse_overwriting_inputs(path, [mount_guess if mount_guess and Path(mount_guess).is_file() else None], option)
     if reference_pose is None:
         raise InputError("--reference-pose: the planner needs the reference flange pose (where the points are guessed)")
     reference_T = parse_pose_option(reference_pose, "--reference-pose", units, angle_unit, result_file=False)
@@ -223,7 +226,7 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
     if csv_path is not None:
         _write_csv(csv_path, made.names, session.T_base_flange, pose_convention, angle_unit)
     kinds = made.design.kinds
-    click.echo(f"wrote {out}: {len(kinds)} stations ({kinds.count('translation')} pure translations, "
+    click.echo(f"wrote {out}: {len(kinds)} stations (the reference, {kinds.count('translation')} pure translations, "
                f"{len(kinds) - 1 - kinds.count('translation')} rotating motions) for method "
                f"{'sun2017' if protocol == 'sun2017' else 'refined'}" + (f"; poses also in {csv_path}" if csv_path else ""))
     click.echo(f"every point stays {margin:g} px inside the image at every station, also with the focal length "

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from selfcal.cli.options import pixel_noise_option
-from selfcal.errors import InputError
+from selfcal.errors import InputError, one_line
 from selfcal.io.result_file import file_sha256, result_from_dict
 from selfcal.io.structured import read_structured_file
 from selfcal.planning.plan_file import load_plan
@@ -58,7 +58,7 @@ def report(session_path, result_path, out, pixel_noise):
                              "session")
         recorded = data.get("session_sha256")
         if recorded and recorded != file_sha256(session_path):
-            click.echo(f"selfcal: note: {result_path} was computed from another version of {session_path} "
-                       "(the checksum differs)", err=True)
+            click.echo(one_line(f"selfcal: note: {result_path} was computed from another version of {session_path} "
+                                "(the checksum differs)"), err=True)
     page = write_session_report(session_path, session, calibration, out, planned.plan)
     click.echo(f"wrote {page} (verdict {calibration.verdict})")

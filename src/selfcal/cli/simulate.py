@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 from pathlib import Path
 
 import click
@@ -10,6 +11,7 @@ import numpy as np
 
 from selfcal.cli.options import NON_NEGATIVE, FiniteFloat, pose_convention
 from selfcal.errors import InputError
+from selfcal.io.output import refuse_overwriting_inputs
 from selfcal.io.pose_files import pose_csv_text
 from selfcal.planning.plan_file import load_plan
 from selfcal.session import Setup
@@ -68,6 +70,9 @@ def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, s
       selfcal simulate --plan plan.yaml --image-noise 0.5 --out planned.yaml
       selfcal simulate --setup eye-to-hand --image-noise 0.3 --render gripper/ --out gripper.yaml
     """
+    if not out.name or out.name in (".", ".."):
+        raise InputError(f"--out {out}: give a file name for the session, e.g. --out sim.yaml")
+    refuse_overwriting_inputs(out, [plan_path])
     plan = None
     if plan_path is not None:
         ctx = click.get_current_context()
@@ -90,6 +95,7 @@ def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, s
     else:
         world = scene_world(scene or "paper", depth_offset_mm=depth_offset)
     truth = truth or out.with_suffix(".truth.json")
+    refuse_overwriting_inputs(truth, [plan_path, out], "--truth", "the input or the session")
     rng = np.random.default_rng(seed)
     images = None
     if render_dir is not None:
@@ -108,7 +114,8 @@ def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, s
         click.echo(f"wrote {poses}, the recorded flange poses by image; detect and track the points with\n"
                    f"  selfcal extract --images '{render_dir}/*.{image_format}' --poses {poses} --pose-format csv:{pose_convention} "
                    f"--units {units} --angle-unit {angle_unit} --detector {DETECTOR_OF_FEATURE[feature]} "
-                   + (f"--setup {setup} " if setup == Setup.EYE_TO_HAND else "") + "--out extracted.yaml")
+                   + (f"--setup {setup} " if setup == Setup.EYE_TO_HAND else "")
+                   + f"--out {shlex.quote(str(out.with_name(out.stem + '-extracted.yaml')))}")
 
 
 #: The extract detector that finds each rendered sticker.

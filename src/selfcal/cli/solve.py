@@ -12,7 +12,7 @@ import click
 from selfcal.cli.app import FAILED_VERDICT_EXIT, INPUT_ERROR_EXIT, INTERNAL_ERROR_EXIT
 from selfcal.cli.options import calibration_options
 from selfcal.cli.text import format_calibration
-from selfcal.errors import SelfcalError
+from selfcal.errors import SelfcalError, one_line
 from selfcal.io.result_file import result_to_dict
 from selfcal.io.session_file import load_session
 from selfcal.result import Verdict
@@ -48,13 +48,13 @@ def solve(sessions, as_json, report_dir, settings):
             message = str(error)
             if not message.startswith(str(path)):
                 message = f"{path}: {message}"
-            click.echo(f"selfcal: error: {message}", err=True)
+            click.echo(f"selfcal: error: {one_line(message)}", err=True)
             input_failed = True
             continue
         except Exception as error:  # noqa: BLE001 - a bug on one file must not hide the others' results
             if os.environ.get("SELFCAL_DEBUG"):
                 raise
-            click.echo(f"selfcal: internal error: {path}: {type(error).__name__}: {error} (run with "
+            click.echo(f"selfcal: internal error: {one_line(path)}: {type(error).__name__}: {one_line(error)} (run with "
                        "SELFCAL_DEBUG=1 for the traceback, and please report it)", err=True)
             internal_failed = True
             continue

@@ -72,7 +72,7 @@ def writer_for(format_name: str, options: ExportOptions) -> Callable[[Calibratio
     if format_name not in FORMATS:
         raise InputError(f"unknown export format {format_name!r}; use one of {', '.join(format_names())}")
     if options.length_unit is not None and format_name in METRIC_FORMATS:
-        raise InputError(f"--length-unit: {format_name} files are in metres by definition; drop the option")
+        raise InputError(f"--units: {format_name} files are in metres by definition; drop the option")
     if options.mount_frame and format_name in OPTICAL_FORMATS:
         raise InputError(f"--mount-frame: {format_name}'s camera frame is the optical frame (z forward, x right, "
                          "y down); the option applies to ros-tf, urdf, easy-handeye, moveit and pose:")

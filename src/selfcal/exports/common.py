@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from selfcal._version import __version__
-from selfcal.errors import InputError
+from selfcal.errors import InputError, one_line
 from selfcal.geometry import quaternion_xyzw as geometry_quaternion
 from selfcal.result import Calibration, Verdict
 from selfcal.session import Setup
@@ -33,18 +33,23 @@ SKEW_DROP_PX = 0.01
 ROS_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*(?:/[A-Za-z][A-Za-z0-9_]*)*")
 
 
+#: The plain words YAML 1.1 (PyYAML, ROS 1) or yaml-cpp (ROS 2) read as a boolean or null, not as text.
+YAML_NON_TEXT = re.compile(r"y|Y|yes|Yes|YES|n|N|no|No|NO|true|True|TRUE|false|False|FALSE|on|On|ON|off|Off|OFF"
+                           r"|null|Null|NULL")
+
+
+def yaml_name(name: str) -> str:
+    """A ROS name (:func:`check_ros_name`) as a YAML scalar that every reader takes as text: quoted when it is a
+    word YAML reads otherwise (``No``, ``null``); a ROS name holds no quote, so single quotes need no escape."""
+    return f"'{name}'" if YAML_NON_TEXT.fullmatch(name) else name
+
+
 def check_ros_name(value: str, field: str) -> str:
     """``value`` if it is a ROS name (:data:`ROS_NAME`), else an InputError naming ``field`` and the rule."""
     if not isinstance(value, str) or not ROS_NAME.fullmatch(value):
         raise InputError(f"{field}: {value!r} is not a ROS name: letters, digits and _, each part starting with a "
                          "letter, parts separated by / (for example tool0, camera_color_optical_frame)")
     return value
-
-
-def one_line(text: str) -> str:
-    """``text`` as one line of printable characters: every line break or other control character (YAML and
-    Python end a comment at \\n, \\r, U+0085, U+2028 and U+2029) written as its escape, e.g. ``\\n``."""
-    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,7 @@ class ExportOptions:
             if value is not None:
                 check_ros_name(value, field)
         if self.length_unit is not None and self.length_unit not in LENGTH_UNITS_IN_MM:
-            raise InputError(f"--length-unit: {self.length_unit!r}; use mm or m")
+            raise InputError(f"--units: {self.length_unit!r}; use mm or m")
 
     @property
     def parent_frame(self) -> str:

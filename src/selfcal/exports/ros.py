@@ -12,8 +12,9 @@ from html import escape
 
 import numpy as np
 
-from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, number, numbers, one_line,
-                                    quaternion_xyzw, require_image_size, rpy)
+from selfcal.errors import one_line
+from selfcal.exports.common import (ExportOptions, comment_block, describe, hand_eye, number, numbers, quaternion_xyzw,
+                                    require_image_size, rpy, yaml_name)
 from selfcal.result import Calibration
 from selfcal.session import Setup
 
@@ -65,7 +66,7 @@ def camera_info(calibration: Calibration, options: ExportOptions) -> str:
              if not line.startswith(("hand-eye", "standard errors: hand-eye"))]
     return (comment_block(lines + ["projection_matrix is [camera_matrix | 0]: the camera_info of an unrectified "
                                    "monocular camera"])
-            + f"image_width: {width}\nimage_height: {height}\ncamera_name: {options.camera_name}\n"
+            + f"image_width: {width}\nimage_height: {height}\ncamera_name: {yaml_name(options.camera_name)}\n"
             + matrix("camera_matrix", opencv.camera_matrix) + "distortion_model: plumb_bob\n"
             + matrix("distortion_coefficients", opencv.dist_coeffs.reshape(1, 5))
             + matrix("rectification_matrix", np.eye(3)) + matrix("projection_matrix", P))
@@ -76,7 +77,7 @@ def tf(calibration: Calibration, options: ExportOptions) -> str:
     ros2 = shlex.join(["ros2", "run", "tf2_ros", "static_transform_publisher", *_ros2_arguments(t, q, options)])
     ros1 = shlex.join(["rosrun", "tf2_ros", "static_transform_publisher", *_ros1_arguments(t, q, options)])
     return (comment_block(describe(calibration, options) + ["publish it with", f"  ROS 2: {ros2}", f"  ROS 1: {ros1}"])
-            + f"header:\n  frame_id: {options.parent_frame}\nchild_frame_id: {options.child_frame}\n"
+            + f"header:\n  frame_id: {yaml_name(options.parent_frame)}\nchild_frame_id: {yaml_name(options.child_frame)}\n"
             + _transform_yaml(t, q))
 
 

@@ -22,15 +22,29 @@ from pathlib import Path
 from selfcal.errors import InputError
 
 
-def refuse_overwriting_inputs(output: str | Path, inputs: Iterable[str | Path], option: str = "--out") -> None:
-    """Refuse an ``output`` that is the same file as one of ``inputs`` (a result exported over itself)."""
+def refuse_overwriting_inputs(output: str | Path | None, inputs: Iterable[str | Path | None], option: str = "--out",
+                              what: str = "the input") -> None:
+    """Refuse an ``output`` that is the same file as one of ``inputs`` (a result exported over itself, a session
+    extracted over its pose file); None entries are skipped."""
+    if output is None:
+        return
     target = Path(output)
     for source in inputs:
-        source = Path(source)
-        same = os.path.samefile(target, source) if target.exists() and source.exists() else \
-            target.resolve() == source.resolve()
-        if same:
-            raise InputError(f"{option} {output}: that is the input {source}; write the output to another file")
+        if source is None:
+            continue
+        if _same_path(target, Path(source)):
+            raise InputError(f"{option} {output}: that is {what} {source}; write the output to another file")
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (the same inode where both exist, else the same resolved path)."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except (OSError, RuntimeError) as error:  # a symbolic link loop (RuntimeError before Python 3.13)
+        raise InputError(f"{a}: cannot resolve the path ({getattr(error, 'strerror', None) or error}); check its "
+                         "symbolic links") from None
 
 
 def write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -> Path:
