@@ -152,7 +152,9 @@ def documented_commands(text: str) -> list[tuple[str, str | None]]:
         if kind != "sh":
             continue
         following = blocks[i + 1] if i + 1 < len(blocks) and blocks[i + 1][0] in ("text", "yaml") else None
-        commands = [line.split(" #")[0].strip() for line in body.splitlines() if line.strip()]
+        body = body.replace("\\\n", " ")  # a command continued over several lines
+        commands = [line.split(" #")[0].strip() for line in body.splitlines()
+                    if line.strip() and not line.lstrip().startswith("#")]
         for k, command in enumerate(commands):
             pairs.append((command, following[1] if following and k == len(commands) - 1 else None))
     return pairs

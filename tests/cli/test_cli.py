@@ -297,3 +297,17 @@ def test_robust_loss_and_distortion_options(tmp_path):
     result = json.loads(out)
     assert result["downweighted"][0]["station"] == data["stations"][5]["name"]
     assert result["distortion"]["model"] == "k1" and "k1" in result["std_errors"]
+
+
+def test_no_help_text_is_split_inside_a_word():
+    """click wraps an option's help at spaces, and breaks a word only when it is longer than the column (a
+    detector spec split as 'cha' / 'ruco:...'): every word of every option's help is printed whole."""
+    from selfcal.cli import cli
+
+    for name, command in cli.commands.items():
+        code, out, _ = run(name, "--help")
+        assert code == 0, name
+        printed = set(out.split())
+        for option in command.params:
+            for word in (getattr(option, "help", None) or "").replace("%%", "%").split():
+                assert word in printed, (name, option.name, word)

@@ -51,6 +51,9 @@ def test_the_plan_is_a_session_to_fill_in_with_its_prediction_and_a_csv_for_the_
     assert data["pose_convention"] == "kuka_abc"
     poses, names = read_pose_csv(path.parent / "poses.csv", "kuka_abc", degrees=True)
     assert names == list(session.names) and np.allclose(poses, session.T_base_flange, atol=1e-6)  # the station column
+    assert data["stations"][0]["flange_pose"] == [600, 0, 800, 90, 0, 180]  # not 89.99999999999999 or 4.3e-17
+    assert (path.parent / "poses.csv").read_text().splitlines()[1] == "ref,600,0,800,90,0,180"
+    assert "(the reference, " in out
     code, _, err = run("solve", path)
     assert code == 2 and "no station has an image point" in err and "simulate --plan" in err
 

@@ -80,3 +80,17 @@ def test_a_linear_estimate_far_from_the_maximum_likelihood_one_is_poor(method):
     assert reason.startswith(f"the {method} estimate lies") and "use --method refined" in reason
     exact = calibrate(paper_world().to_session(), method, folds=None)  # the paper's scene, noise-free: no bias
     assert exact.verdict == "good", exact.verdict_reasons
+
+
+def test_a_linear_estimate_of_weak_motions_names_them_not_only_wrong_data():
+    """The paper's scene at 0.5 px: its motions determine fu to about 45 px, so the linear estimate leaves residuals
+    ten times the noise while a least-squares fit of the same data is at the noise. The reason names the weak
+    motions and the fitting method first."""
+    session = paper_world().to_session(rng=np.random.default_rng(1), image_noise_px=0.5)
+    linear = calibrate(session, "sun2017", pixel_noise_px=0.5)
+    reason = next(r for r in linear.verdict_reasons if "times the expected noise" in r)
+    assert linear.verdict.value == "failed"
+    assert "the linear equations amplify the image noise" in reason and "--method refined" in reason
+    refined = calibrate(session, "refined", pixel_noise_px=0.5, robot_noise=None, distortion="none")
+    assert refined.residuals.rms_px < 1.0
+    assert not any("times the expected noise" in r for r in refined.verdict_reasons)

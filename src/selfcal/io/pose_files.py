@@ -79,6 +79,13 @@ def csv_columns(convention: str) -> list[str]:
     return CSV_COLUMNS.get(parsed.name, _GENERIC_COLUMNS[parsed.kind])
 
 
+def pose_for_file(T: np.ndarray, convention: str, *, degrees: bool) -> list[float]:
+    """A transform ``(4, 4)`` in a pose convention, as a file shows it: to 15 significant digits, and 0 below 1e-14,
+    so that a value that is 0 or 90 up to rounding (4.3e-17, 89.99999999999999) is written as such; the change is
+    far below any robot's resolution and keeps exact data exact to 1e-9."""
+    return [0.0 if abs(v) < 1e-14 else float(f"{v:.15g}") for v in transform_to_pose(T, convention, degrees=degrees)]
+
+
 def pose_csv_text(names: list[str], poses: np.ndarray, convention: str, *, degrees: bool,
                   name_column: str = "station") -> str:
     """Poses ``(S, 4, 4)`` as a CSV with a header (``name_column`` and the convention's columns), as
@@ -87,7 +94,7 @@ def pose_csv_text(names: list[str], poses: np.ndarray, convention: str, *, degre
     writer = csv.writer(handle, lineterminator="\n")
     writer.writerow([name_column, *csv_columns(convention)])
     for name, T in zip(names, poses):
-        writer.writerow([name, *(f"{v:.9g}" for v in transform_to_pose(T, convention, degrees=degrees))])
+        writer.writerow([name, *(f"{v:.9g}" for v in pose_for_file(T, convention, degrees=degrees))])
     return handle.getvalue()
 
 

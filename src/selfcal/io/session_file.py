@@ -28,7 +28,8 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file, write_structured_file
-from selfcal.geometry import RotationRepairs, parse_pose_convention, pose_to_transform, transform_to_pose
+from selfcal.geometry import RotationRepairs, parse_pose_convention, pose_to_transform
+from selfcal.io.pose_files import pose_for_file
 from selfcal.session import Session, Setup, WrittenPoses
 from selfcal.units import ANGLE_UNITS, LENGTH_UNITS_IN_MM
 
@@ -171,8 +172,7 @@ def session_to_dict(session: Session, *, pose_convention: str = "xyz_quat_wxyz",
     for station in session.stations:
         entry = {
             "name": station.name,
-            "flange_pose": transform_to_pose(station.T_base_flange, convention,
-                                             degrees=angle_unit == "deg"),
+            "flange_pose": pose_for_file(station.T_base_flange, convention, degrees=angle_unit == "deg"),
             "points": [None if not np.all(np.isfinite(p)) else [float(p[0]), float(p[1])]
                        for p in station.points_px],
         }

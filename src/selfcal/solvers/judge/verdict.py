@@ -95,7 +95,13 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
         ratio = noise / pixel_noise_px
         text = (f"the image residuals ({noise:.3g} px) are {ratio:.1f} times the expected noise "
                 f"({pixel_noise_px:g} px)")
-        if ratio > thresholds.noise_ratio_failed:
+        if ratio > thresholds.noise_ratio_failed and fit is None:
+            # A linear method's estimate is not fitted to the residuals: weak motions alone make them large.
+            failed.append(text + ": the linear equations amplify the image noise where the motions determine the "
+                                 "camera weakly (plan the motions, docs/planning.md, or use --method refined, which "
+                                 "fits the residuals), or the data do not fit the model (wrong point order, units or "
+                                 "pose convention, a moving point)")
+        elif ratio > thresholds.noise_ratio_failed:
             failed.append(text + ": the data do not fit the model (wrong point order, units or pose "
                                  "convention, a moving point, or unmodelled distortion)")
         elif ratio > thresholds.noise_ratio_poor:
@@ -131,7 +137,8 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
                  f"the hand-eye rotation's standard error is {uncertainty.rotation_std_deg:.3g} deg"),
                 (uncertainty.translation_std * unit_mm, thresholds.translation_mm_poor,
                  thresholds.translation_mm_failed,
-                 f"the hand-eye translation's standard error is {uncertainty.translation_std * unit_mm:.3g} mm"),
+                 f"the hand-eye translation's standard error is {uncertainty.translation_std:.3g} "
+                 f"{calibration.length_unit}"),
             ]
             for value, poor_limit, failed_limit, text in checks:
                 if value > failed_limit:
