@@ -255,3 +255,25 @@ def test_a_tracker_that_finds_fewer_than_two_points_fails_the_extraction(rendere
     monkeypatch.setattr(module, "_track", lambda *args: empty)
     with pytest.raises(InputError, match="--detector crosses found one point in the 11 images; a calibration needs"):
         extract(paths, WORLD.T_base_flange, length_unit="mm", detector="crosses", session_dir=folder)
+
+
+def test_image_and_overlay_paths_that_are_not_utf8_are_read_and_written(rendered, tmp_path):
+    """OpenCV's own file functions crashed (a segmentation fault) on a path that is not UTF-8: the images are read
+    and the overlays written through Python's files, so a folder named b'\\xff' works as any other; an image whose
+    own name is not UTF-8 is named (the session records it as text)."""
+    feature, _, paths = rendered
+    if feature != "rings":
+        pytest.skip("one detector is enough")
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for i, p in enumerate(paths):  # named in the poses' order
+        (folder / f"{i:02d}.png").write_bytes(p.read_bytes())
+    np.savetxt(tmp_path / "poses.txt", WORLD.T_base_flange.reshape(len(paths), 16))
+    common = ["--poses", tmp_path / "poses.txt", "--pose-format", "rowmajor4x4", "--units", "mm", "--detector",
+              "circles", "--overlays", tmp_path / "\udcffoverlays", "--out", tmp_path / "s.yaml"]
+    code, out, err = run("extract", "--images", str(folder / "*.png"), *common)
+    assert code == 0, err
+    assert len(list((tmp_path / "\udcffoverlays").glob("*.overlay.png"))) == len(paths)
+    (folder / "00.png").rename(folder / "\udcff00.png")
+    code, out, err = run("extract", "--images", str(folder / "*.png"), *common)
+    assert code == 2 and "the file name is not UTF-8" in err and len(err.strip().splitlines()) == 1, err

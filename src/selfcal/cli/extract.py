@@ -123,6 +123,10 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
         raise InputError(f"{pose_format} poses carry no unit: give --units m or --units mm")
     if staging is None:
         refuse_overwriting_inputs(out, images, what="the image")
+        not_text = next((p for p in images if not _is_utf8(str(p))), None)
+        if not_text is not None:
+            raise InputError(f"{not_text}: the file name is not UTF-8, and the session records it as text; rename the "
+                             "file")
     try:
         prior = parse_prior(length_unit, prior_intrinsics, prior_mount)
         extraction = run_extract(images, poses, length_unit=length_unit, detector=detector, points=points,
@@ -148,6 +152,15 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     if overlays:
         written = write_overlays(overlays, [load_gray(p) for p in images], extraction)
         click.echo(f"overlays: {len(written)} images in {overlays}")
+
+
+def _is_utf8(text: str) -> bool:
+    """Whether a path (with the bytes that are not UTF-8 as surrogates, as Python reads them) is UTF-8 text."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _pose_files(source: str | None) -> list[str]:

@@ -49,6 +49,11 @@ def _same_path(a: Path, b: Path) -> bool:
 
 def write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -> Path:
     """Write ``text`` to ``path`` atomically (the module docstring); the folder is made when missing."""
+    return write_bytes(path, text.encode(encoding))
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (the module docstring); the folder is made when missing."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,8 +61,8 @@ def write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -> Path:
     except OSError as error:
         raise InputError(f"{path}: cannot write the file ({error.strerror or error})") from None
     try:
-        with os.fdopen(handle, "w", encoding=encoding, newline="") as file:
-            file.write(text)
+        with os.fdopen(handle, "wb") as file:
+            file.write(data)
             file.flush()
             os.fsync(file.fileno())
         if path.exists():

@@ -3,12 +3,13 @@ the calibration puts them (red crosses) and the residual vectors scaled up so th
 
 from __future__ import annotations
 
-import errno
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from selfcal.errors import InputError
+from selfcal.io.images import read_image, write_image
 from selfcal.report.observations import Observations
 from selfcal.session import Session
 
@@ -36,10 +37,8 @@ def write_overlays(session: Session, observations: Observations, session_dir: Pa
         if station.image is None:
             continue
         try:
-            image = cv2.imread(str(session_dir / station.image), cv2.IMREAD_COLOR)
-        except cv2.error:  # more pixels than OpenCV decodes: left out as an unreadable image is
-            image = None
-        if image is None:
+            image = read_image(session_dir / station.image, cv2.IMREAD_COLOR)
+        except InputError:  # missing, not an image, more pixels than OpenCV decodes: left out
             continue
         thick = max(2, int(round(max(image.shape[:2]) / 600)))
         for m in np.flatnonzero(observations.station == s):
@@ -60,7 +59,6 @@ def write_overlays(session: Session, observations: Observations, session_dir: Pa
         # a file name of letters, digits and _, bounded (a file system allows 255 bytes)
         stem = "".join(c if c.isascii() and c.isalnum() else "_" for c in station.name)[:64]
         name = f"{len(written):03d}-{stem}{'.' + tag if tag else ''}.jpg"
-        if not cv2.imwrite(str(folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 85]):
-            raise OSError(errno.EIO, "OpenCV could not write the overlay", str(folder / name))
+        write_image(folder / name, image, (cv2.IMWRITE_JPEG_QUALITY, 85))
         written[station.name] = name
     return written

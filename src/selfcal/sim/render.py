@@ -20,6 +20,7 @@ import numpy as np
 from selfcal.camera import Distortion, distortion_vector, pixels_to_normalized, project, undistort_pixels
 from selfcal.errors import InputError
 from selfcal.geometry import invert_transform
+from selfcal.io.images import write_image
 from selfcal.sim.scenes import FEATURES
 from selfcal.sim.fixed_camera import FixedCameraWorld
 from selfcal.sim.world import World
@@ -364,6 +365,6 @@ def render_world(world: World | FixedCameraWorld, folder, *, feature: str = "rin
         image = renderer.render(cards, T_scene_camera, blur_px=blur_px, noise=noise, rng=rng,
                                 background=background)
         path = folder / f"{name}.{image_format}"
-        cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, 90] if image_format == "jpg" else [])
+        write_image(path, image, (cv2.IMWRITE_JPEG_QUALITY, 90) if image_format == "jpg" else ())
         paths.append(path)
     return paths

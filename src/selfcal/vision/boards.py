@@ -13,7 +13,7 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.vision.points import CircleDetector, CrossDetector
-from selfcal.vision.image_files import read_image
+from selfcal.io.images import read_image
 from selfcal.vision.markers import aruco_dictionary
 
 

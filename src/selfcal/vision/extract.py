@@ -44,7 +44,7 @@ from selfcal.vision.markers import MarkerDetector, parse_markers
 from selfcal.vision.masks import load_mask
 from selfcal.vision.points import CircleDetector, CrossDetector
 from selfcal.vision.status import TrackStatus
-from selfcal.vision.image_files import read_image
+from selfcal.io.images import read_image
 from selfcal.vision.tracking import (CandidateMatcher, PointTracker, TemplateMatcher, Tracker, Tracks, TrackingInput,
                                      parse_points_spec)
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.io.structured import read_structured_file
-from selfcal.vision.image_files import read_image
+from selfcal.io.images import read_image
 
 STRUCTURED_SUFFIXES = (".json", ".yaml", ".yml")
 #: The farthest a mask polygon's vertex may lie from the image origin, in pixels.

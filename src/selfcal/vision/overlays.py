@@ -7,6 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from selfcal.io.images import write_image
+
 _COLOURS = {"ok": (60, 200, 60), "reference": (60, 200, 60), "lost": (40, 40, 230), "ambiguous": (0, 160, 255),
             "unmatched": (40, 40, 230)}
 
@@ -46,6 +48,6 @@ def write_overlays(folder: Path, gray: list[np.ndarray], extraction) -> list[Pat
         canvas = draw_overlay(image, stations[name].points_px, session.point_names, extraction.status[s],
                               extraction.candidates[s], predicted)
         target = folder / f"{Path(path).stem}.overlay.png"
-        cv2.imwrite(str(target), canvas)
+        write_image(target, canvas)
         written.append(target)
     return written

@@ -17,6 +17,7 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.geometry import make_transform
+from selfcal.io.images import write_image
 from selfcal.io.tf_buffer import TfBuffer
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -192,6 +193,6 @@ def write_frames(frames: BagFrames, folder: Path) -> list[Path]:
     paths = []
     for name, image in zip(frames.names, frames.images):
         path = folder / f"{name}.png"
-        cv2.imwrite(str(path), image)
+        write_image(path, image)
         paths.append(path)
     return paths

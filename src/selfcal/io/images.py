@@ -1,0 +1,53 @@
+"""Reading and writing image files: OpenCV's codecs (imported where used: the image commands' library), with what
+they refuse said in one line.
+
+The bytes go through Python's file functions and OpenCV decodes or encodes them in memory: a path that is not
+UTF-8 (``\\xff.png``) crashed OpenCV's own file functions (a segmentation fault), and a written image goes
+through :func:`selfcal.io.output.write_bytes` (whole or not at all).
+
+OpenCV checks the size an image file declares before it decodes it (at most ``CV_IO_MAX_IMAGE_PIXELS``, 2^30
+pixels unless ``OPENCV_IO_MAX_IMAGE_PIXELS`` says otherwise), so a PNG that claims 60000 x 60000 costs no memory:
+it is refused, and the refusal is an :class:`~selfcal.errors.InputError` naming the file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from selfcal.errors import InputError
+from selfcal.io.output import write_bytes
+
+
+def read_image(path: str | Path, flags: int | None = None, what: str = "the image") -> np.ndarray:
+    """The image at ``path`` (OpenCV's ``flags``; 8-bit gray by default), or an InputError naming the file and the
+    reason."""
+    import cv2  # the image commands' library, not the core's
+
+    flags = cv2.IMREAD_GRAYSCALE if flags is None else flags
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as error:
+        raise InputError(f"{path}: cannot read {what} ({error.strerror or error})") from None
+    try:
+        image = cv2.imdecode(data, flags) if data.size else None
+    except cv2.error as error:
+        reason = "it declares more pixels than OpenCV decodes" if "MAX_IMAGE_PIXELS" in str(error) else \
+            str(error).strip().splitlines()[-1]
+        raise InputError(f"{path}: cannot read {what} ({reason})") from None
+    if image is None:
+        raise InputError(f"{path}: cannot read {what} (missing file or not an image)")
+    return image
+
+
+def write_image(path: str | Path, image: np.ndarray, params: tuple[int, ...] = ()) -> Path:
+    """Write ``image`` to ``path`` in the format its suffix names (``.png``, ``.jpg``; OpenCV's ``params``),
+    atomically."""
+    import cv2
+
+    path = Path(path)
+    done, data = cv2.imencode(path.suffix or ".png", image, list(params))
+    if not done:
+        raise InputError(f"{path}: OpenCV could not encode the image as {path.suffix or '.png'}")
+    return write_bytes(path, data.tobytes())
