@@ -24,6 +24,7 @@ from selfcal.session import Session
 from selfcal.solvers.options import FOLDS
 from selfcal.solvers.refined.crossval import cross_validate
 from selfcal.solvers.refined.fit import Fit
+from selfcal.units import mm_to_length
 
 
 def choose(session: Session, fits: list[Fit], estimated: list[bool], folds: int = FOLDS, *,
@@ -50,6 +51,8 @@ def choose(session: Session, fits: list[Fit], estimated: list[bool], folds: int 
 #: Standard errors (of the chosen fit) by which an equally predictive richer lens model must move a parameter for
 #: the choice to be named as uncertain.
 LENS_SENSITIVITY = 1.0
+#: Moves below these matter to no camera (px, deg, mm), however small the standard errors (exact data).
+IMMATERIAL_MOVE = {"px": 0.01, "deg": 1e-3, "mm": 0.01}
 
 
 def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: list[bool], chosen: int,
@@ -76,8 +79,9 @@ def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: 
                    uncertainty.rotation_std_deg, "deg"),
                   ("the hand-eye translation", float(np.linalg.norm(T_other[:3, 3] - T[:3, 3])),
                    uncertainty.translation_std, length_unit)]
+        floor = {**IMMATERIAL_MOVE, length_unit: mm_to_length(IMMATERIAL_MOVE["mm"], length_unit)}
         far = [f"{name} by {value:.3g} {what} ({value / se:.1f} standard errors)" for name, value, se, what in moved
-               if value > LENS_SENSITIVITY * se]
+               if value > max(LENS_SENSITIVITY * se, floor[what])]
         if far:
             return (CalibrationWarning(WarningKind.LENS, (
                 f"the chosen {_setting(fits[chosen], estimated[chosen])} and {_setting(other, estimated[j])} predict "
