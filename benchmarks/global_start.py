@@ -44,7 +44,7 @@ def main():
                 calibration = calibrate(session)
                 whole.append(time.perf_counter() - start)
             errors = [rotation_difference_deg(T[:3, :3], world.T_flange_camera[:3, :3])
-                      for T in (found.T_flange_camera, calibration.T_flange_camera)]
+                      for T in (found.T_mount_camera, calibration.T_mount_camera)]
             print(f"| {stations} | {points} | {label} | {np.median(search):.2f} | {np.median(whole):.2f} | "
                   f"{errors[0]:.2g}, {errors[1]:.2g} ({calibration.verdict}) |")
 

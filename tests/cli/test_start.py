@@ -43,6 +43,21 @@ def test_export_starts_without_scipy(result, format_name):
     assert imported("export", str(result), "--to", format_name) == "[]"
 
 
+def test_solve_starts_without_scipy_spatial(tmp_path):
+    """scipy.spatial (0.45 s to import, with its kd-trees and sparse matrices) is what solve's start paid for
+    most; the solvers' rotation conversions are numpy (``selfcal.geometry``), so solve imports scipy.linalg only."""
+    session = tmp_path / "paper.json"
+    from selfcal.io.session_file import write_session
+
+    write_session(paper_world().to_session(), session)
+    probe = PROBE.replace("{m.split('.')[0] for m in sys.modules} & {'scipy', 'yaml', 'cv2', 'matplotlib'}",
+                          "{'.'.join(m.split('.')[:2]) for m in sys.modules if m.startswith('scipy.')}")
+    done = subprocess.run([sys.executable, "-c", probe, "solve", str(session), "--no-validate"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "scipy.spatial" not in done.stdout and "scipy.linalg" in done.stdout, done.stdout
+
+
 def test_every_listed_command_loads_and_says_what_it_does():
     """The list that --help shows without importing names exactly the commands that exist."""
     for name, summary in COMMANDS.items():
