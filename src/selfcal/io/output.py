@@ -11,6 +11,7 @@ anything is read or written, and a path that cannot be written is an :class:`~se
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -32,19 +33,22 @@ def refuse_overwriting_inputs(output: str | Path | None, inputs: Iterable[str | 
     for source in inputs:
         if source is None:
             continue
-        if _same_path(target, Path(source)):
+        if _same_path(target, Path(source), option):
             raise InputError(f"{option} {output}: that is {what} {source}; write the output to another file")
 
 
-def _same_path(a: Path, b: Path) -> bool:
-    """Whether two paths name one file (the same inode where both exist, else the same resolved path)."""
+def _same_path(a: Path, b: Path, option: str) -> bool:
+    """Whether two paths name one file (the same inode where both exist, else the same resolved path); an
+    InputError naming ``option`` when the output path ``a`` cannot be resolved."""
     try:
         if a.exists() and b.exists():
             return os.path.samefile(a, b)
         return a.resolve() == b.resolve()
-    except (OSError, RuntimeError) as error:  # a symbolic link loop (RuntimeError before Python 3.13)
-        raise InputError(f"{a}: cannot resolve the path ({getattr(error, 'strerror', None) or error}); check its "
-                         "symbolic links") from None
+    except RuntimeError:  # a symbolic link loop (before Python 3.13; an OSError since)
+        raise InputError(f"{option} {a}: cannot resolve the path (a loop of symbolic links); fix the links") from None
+    except OSError as error:
+        hint = "fix the links" if error.errno == errno.ELOOP else "give another path"
+        raise InputError(f"{option} {a}: cannot resolve the path ({error.strerror or error}); {hint}") from None
 
 
 def write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -> Path:
