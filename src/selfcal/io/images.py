@@ -12,12 +12,41 @@ it is refused, and the refusal is an :class:`~selfcal.errors.InputError` naming 
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+import threading
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from selfcal.errors import InputError
+from selfcal.errors import InputError, InputWarning
 from selfcal.io.output import write_bytes
+
+#: One decode at a time redirects the process's standard error (file descriptor 2 is shared by the threads).
+_STDERR = threading.Lock()
+
+
+@contextmanager
+def decoder_messages() -> Iterator[list[str]]:
+    """What libpng and libjpeg write on standard error while the block runs ("libpng error: IDAT: CRC error",
+    "Corrupt JPEG data: ..."), collected into the list it yields instead of reaching the terminal, so that a
+    damaged image is one selfcal line, not a library's line and then selfcal's."""
+    said: list[str] = []
+    with _STDERR, tempfile.TemporaryFile() as capture:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(capture.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            said += [line.strip() for line in capture.read().decode("utf-8", "replace").splitlines() if line.strip()]
 
 
 def read_image(path: str | Path, flags: int | None = None, what: str = "the image") -> np.ndarray:
@@ -30,14 +59,19 @@ def read_image(path: str | Path, flags: int | None = None, what: str = "the imag
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as error:
         raise InputError(f"{path}: cannot read {what} ({error.strerror or error})") from None
-    try:
-        image = cv2.imdecode(data, flags) if data.size else None
-    except cv2.error as error:
-        reason = "it declares more pixels than OpenCV decodes" if "MAX_IMAGE_PIXELS" in str(error) else \
-            str(error).strip().splitlines()[-1]
-        raise InputError(f"{path}: cannot read {what} ({reason})") from None
+    with decoder_messages() as said:
+        try:
+            image = cv2.imdecode(data, flags) if data.size else None
+        except cv2.error as error:
+            image, said_by_opencv = None, ("it declares more pixels than OpenCV decodes"
+                                           if "MAX_IMAGE_PIXELS" in str(error) else str(error).strip().splitlines()[-1])
+        else:
+            said_by_opencv = None
     if image is None:
-        raise InputError(f"{path}: cannot read {what} (missing file or not an image)")
+        reason = said_by_opencv or "; ".join(said) or "missing file or not an image"
+        raise InputError(f"{path}: cannot read {what} ({reason})")
+    if said:
+        warnings.warn(f"{path}: {'; '.join(said)} (read all the same)", InputWarning, stacklevel=2)
     return image
 
 
