@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from glob import glob
 from dataclasses import replace
+from glob import glob
 from pathlib import Path
 
 import click
