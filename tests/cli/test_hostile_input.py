@@ -269,7 +269,8 @@ def test_every_command_refuses_to_write_over_its_inputs(tmp_path):
     code, _, err = run("export", result, "--to", "ros-tf", "--out", tmp_path / "loop1")
     assert code == 2 and "--out" in err and "cannot resolve the path (a loop of symbolic links)" in err, err
     code, _, err = run("simulate", "--out", tmp_path / ("a" * 250 + ".yaml"))  # its truth file's name: 257 bytes
-    assert code == 2 and "--truth" in err and "File name too long" in err and len(err.splitlines()) == 1, err
+    assert code == 2 and "the truth file (--out with .truth.json)" in err and "File name too long" in err, err
+    assert len(err.splitlines()) == 1
 
 
 def test_names_that_are_not_utf8_or_start_with_a_dash_are_handled(tmp_path):

@@ -235,7 +235,7 @@ def test_an_unquoted_glob_and_images_without_points_are_named(rendered, tmp_path
               "circles" if feature == "rings" else "crosses", "--out", tmp_path / "s.json"]
     code, _, stderr = run("extract", "--images", *paths, *common)  # what the shell makes of --images *.png
     assert code == 2 and "if the shell expanded a glob, quote it so that selfcal does" in stderr, stderr
-    assert f"got {len(paths) - 1} unexpected extra arguments ({paths[1]} {paths[2]} ... {paths[-1]})" in stderr
+    assert f"got unexpected extra arguments ({paths[1]} {paths[2]} ... {paths[-1]})" in stderr
     assert len(stderr) < 400  # the names shortened, whatever their number
     still = tmp_path / "still"  # a fixed camera whose every candidate stays put: the background, left out
     still.mkdir()

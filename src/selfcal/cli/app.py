@@ -97,7 +97,7 @@ class _Group(click.Group):
             if extra:  # most often the shell expanded an unquoted glob into hundreds of names
                 names = extra.group(1).split(" ")
                 shown = " ".join(names) if len(names) <= 3 else f"{names[0]} {names[1]} ... {names[-1]}"
-                message = f"got {len(names)} unexpected extra argument{'s' * (len(names) > 1)} ({shown})"
+                message = f"got unexpected extra arguments ({shown})"  # no count: a name may hold spaces
                 hint = ("; if the shell expanded a glob, quote it so that selfcal does: --images 'cell/*.png', "
                         "--poses 'poses/*.yaml'")
             if isinstance(error, click.NoSuchOption):  # a file named -x.yaml reads as options

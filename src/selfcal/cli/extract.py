@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from selfcal.cli.options import POSITIVE, parse_numbers, parse_prior, pixel_noise_option, prior_options
+from selfcal.cli.options import POSITIVE, existing_file, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
 from selfcal.io.output import refuse_overwriting_inputs, swap_in
 from selfcal.io.pose_files import pair_images_with_poses, pair_list_with_poses
@@ -96,7 +96,7 @@ def extract(image_glob, poses_source, pair_list, pose_format, bag, image_topic, 
     from selfcal.vision.overlays import write_overlays
 
     staging, pairing = None, None
-    refuse_overwriting_inputs(out, [bag, pair_list, mask, *_pose_files(poses_source)])
+    refuse_overwriting_inputs(out, [bag, pair_list, mask, existing_file(prior_mount), *_pose_files(poses_source)])
     if bag is not None:
         images, poses, format_unit, staging = _from_bag(bag, image_topic, base_frame, flange_frame, every, stationary,
                                                         max_speed, tf_tolerance, pair_list, image_glob, poses_source,

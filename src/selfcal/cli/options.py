@@ -48,16 +48,23 @@ def parse_prior_intrinsics(text: str, option: str = "--prior-intrinsics") -> np.
     return np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
 
 
+def existing_file(text: str | None) -> Path | None:
+    """``text`` as a path when it names an existing file (an option that takes a pose or a result file), else None;
+    a value too long to be a file name is no file."""
+    if not text:
+        return None
+    try:
+        return Path(text) if Path(text).is_file() else None
+    except OSError:
+        return None
+
+
 def parse_pose_option(text: str, option: str, length_unit: str, angle_unit: str = "deg", *,
                       result_file: bool = True) -> np.ndarray:
     """A transform from ``CONVENTION:values`` (lengths in ``length_unit``), or, with ``result_file``, from a
     selfcal-result/1 file's ``T_flange_camera`` (``T_base_camera`` for eye-to-hand) converted to ``length_unit``."""
-    path = Path(text)
-    try:
-        is_file = result_file and path.is_file()
-    except OSError:  # a name too long to be a file: the value is a pose
-        is_file = False
-    if is_file:
+    path = existing_file(text) if result_file else None
+    if path is not None:
         try:
             calibration = load_result(path)  # the one checked reading of a result file
         except InputError as error:

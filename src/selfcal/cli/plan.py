@@ -9,8 +9,8 @@ import click
 import numpy as np
 
 from selfcal.camera import Distortion, DistortionModel
-from selfcal.cli.options import (NON_NEGATIVE, PIXEL_NOISE, POSITIVE, parse_numbers, parse_pose_option, parse_prior_intrinsics,
-                                 pose_convention, robot_noise)
+from selfcal.cli.options import (NON_NEGATIVE, PIXEL_NOISE, POSITIVE, existing_file, parse_numbers, parse_pose_option,
+                                 parse_prior_intrinsics, pose_convention, robot_noise)
 from selfcal.errors import InputError
 from selfcal.session import Setup
 from selfcal.geometry import invert_transform, transform_to_pose
@@ -207,7 +207,7 @@ def plan(intrinsics_guess, image_size, mount_guess, points_camera, reference_pos
         raise InputError("--out: say where to write the plan (or give --check SESSION)")
     refuse_overwriting_inputs(out, [csv_path], what="the --csv file")
     for option, path in (("--out", out), ("--csv", csv_path)):
-        refuse_overwriting_inputs(path, [mount_guess if mount_guess and Path(mount_guess).is_file() else None], option)
+        refuse_overwriting_inputs(path, [existing_file(mount_guess)], option)
     if reference_pose is None:
         raise InputError("--reference-pose: the planner needs the reference flange pose (where the points are guessed)")
     reference_T = parse_pose_option(reference_pose, "--reference-pose", units, angle_unit, result_file=False)

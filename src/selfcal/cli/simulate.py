@@ -94,8 +94,12 @@ def simulate(scene, setup, plan_path, image_noise, motion_noise, depth_offset, s
         world = gripper_world()
     else:
         world = scene_world(scene or "paper", depth_offset_mm=depth_offset)
+    truth_option = "--truth" if truth else "the truth file (--out with .truth.json)"
     truth = truth or out.with_suffix(".truth.json")
-    refuse_overwriting_inputs(truth, [plan_path, out], "--truth", "the input or the session")
+    refuse_overwriting_inputs(truth, [plan_path, out], truth_option, "the input or the session")
+    if render_dir is not None:  # the pose file written beside the images
+        refuse_overwriting_inputs(render_dir / "poses.csv", [plan_path, out, truth], "--render",
+                                  "the input or another output")
     rng = np.random.default_rng(seed)
     images = None
     if render_dir is not None:

@@ -34,19 +34,27 @@ _STDERR = threading.Lock()
 def decoder_messages() -> Iterator[list[str]]:
     """What libpng and libjpeg write on standard error while the block runs ("libpng error: IDAT: CRC error",
     "Corrupt JPEG data: ..."), collected into the list it yields instead of reaching the terminal, so that a
-    damaged image is one selfcal line, not a library's line and then selfcal's."""
+    damaged image is one selfcal line, not a library's line and then selfcal's. File descriptor 2 is the process's:
+    what another thread writes there meanwhile is collected too (extract reads its images on one thread)."""
     said: list[str] = []
-    with _STDERR, tempfile.TemporaryFile() as capture:
-        sys.stderr.flush()
-        saved = os.dup(2)
-        os.dup2(capture.fileno(), 2)
+    with _STDERR:
         try:
+            capture = tempfile.TemporaryFile()
+            saved = os.dup(2)
+        except OSError:  # no standard error to redirect, or no temporary file: decode without capturing
+            yield said
+            return
+        try:
+            if sys.stderr is not None:
+                sys.stderr.flush()
+            os.dup2(capture.fileno(), 2)
             yield said
         finally:
             os.dup2(saved, 2)
             os.close(saved)
             capture.seek(0)
             said += [line.strip() for line in capture.read().decode("utf-8", "replace").splitlines() if line.strip()]
+            capture.close()
 
 
 def read_image(path: str | Path, flags: int | None = None, what: str = "the image") -> np.ndarray:
@@ -68,7 +76,7 @@ def read_image(path: str | Path, flags: int | None = None, what: str = "the imag
         else:
             said_by_opencv = None
     if image is None:
-        reason = said_by_opencv or "; ".join(said) or "missing file or not an image"
+        reason = said_by_opencv or "; ".join(said) or "not an image OpenCV can decode: damaged, truncated or empty?"
         raise InputError(f"{path}: cannot read {what} ({reason})")
     if said:
         warnings.warn(f"{path}: {'; '.join(said)} (read all the same)", InputWarning, stacklevel=2)

@@ -38,12 +38,16 @@ def refuse_overwriting_inputs(output: str | Path | None, inputs: Iterable[str | 
 
 
 def _same_path(a: Path, b: Path, option: str) -> bool:
-    """Whether two paths name one file (the same inode where both exist, else the same resolved path); an
-    InputError naming ``option`` when the output path ``a`` cannot be resolved."""
+    """Whether the output ``a`` and the input ``b`` name one file (the same inode where both exist, else the same
+    resolved path); an InputError naming ``option`` when the output cannot be resolved. An input that cannot be
+    resolved is no output's file (reading it fails later, naming it)."""
     try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-        return a.resolve() == b.resolve()
+        source = b.resolve()
+    except (OSError, RuntimeError):
+        return False
+    try:
+        target = a.resolve()
+        return os.path.samefile(a, b) if a.exists() and b.exists() else target == source
     except RuntimeError:  # a symbolic link loop (before Python 3.13; an OSError since)
         raise InputError(f"{option} {a}: cannot resolve the path (a loop of symbolic links); fix the links") from None
     except OSError as error:

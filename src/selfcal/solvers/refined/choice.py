@@ -81,7 +81,7 @@ def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: 
                    uncertainty.translation_std, length_unit)]
         floor = {**IMMATERIAL_MOVE, length_unit: mm_to_length(IMMATERIAL_MOVE["mm"], length_unit)}
         far = [f"{name} by {value:.3g} {what} ({value / se:.1f} standard errors)" for name, value, se, what in moved
-               if value > max(LENS_SENSITIVITY * se, floor[what])]
+               if np.isfinite(se) and se > 0 and value > max(LENS_SENSITIVITY * se, floor[what])]
         if far:
             return (CalibrationWarning(WarningKind.LENS, (
                 f"the chosen {_setting(fits[chosen], estimated[chosen])} and {_setting(other, estimated[j])} predict "

@@ -47,8 +47,10 @@ FINALIST_ROBOT_NOISE = (0.5, 0.05)
 #: The finalists' pre-fit: a Huber loss at this many pixels (natural-feature tracks carry wrong matches).
 HUBER_PX = 3.0
 #: A candidate is screened only when at least this share of the observations triangulate in front of its camera
-#: (a camera looking away from the points, most of the 24 orientations, is no start).
-SCREEN_IN_FRONT = 0.5
+#: (a camera looking away from the points, most of the 24 orientations, is no start). Low, because a candidate sits
+#: at the flange origin: with a camera as far from the flange as the points are from the camera, the right
+#: orientation can put 40 % of them behind; 0.25 keeps 80 % of the gain of 0.5 (docs/benchmarks.md).
+SCREEN_IN_FRONT = 0.25
 #: A distinct optimum whose RMS is below this many times the winner's makes the start ambiguous.
 AMBIGUOUS_GAP = 2.0
 #: A pre-fit is kept only with a horizontal field of view in this range (deg) and the principal point in the
@@ -180,8 +182,8 @@ def global_start(session: Session) -> GlobalStart:
         if result is not None:
             screened.append((result[0], model, result[1]))
     if not screened:
-        raise DegenerateError("no start of the global search could triangulate the points: start the refinement "
-                              "from a prior (--prior-intrinsics and --prior-mount)")
+        raise DegenerateError("no start of the global search could triangulate the points in front of its camera: "
+                              "start the refinement from a prior (--prior-intrinsics and --prior-mount)")
     screened.sort(key=lambda item: item[0])
     finals = []
     robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
