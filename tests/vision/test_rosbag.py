@@ -242,3 +242,27 @@ def test_raw_images_decode_to_the_same_gray(encoding, channels, dtype):
     message = type("Image", (), {"height": 6, "width": 5, "encoding": encoding, "is_bigendian": 0,
                                  "step": padded.shape[1], "data": padded.reshape(-1)})()
     np.testing.assert_array_equal(decode_image(message, "sensor_msgs/msg/Image"), gray)
+
+
+@pytest.mark.parametrize("translation, quaternion, rigid", [
+    ((0.1, 0.2, 0.3), (0.0, 0.0, 0.0, 1.0), True),
+    ((0.1, 0.2, 1e308), (0.0, 0.0, 0.0, 1.0), False),
+    ((0.1, float("nan"), 0.3), (0.0, 0.0, 0.0, 1.0), False),
+    ((0.1, 0.2, 0.3), (float("inf"), 0.0, 0.0, 1.0), False),
+    ((0.1, 0.2, 0.3), (0.0, 0.0, 0.0, 0.0), False),
+    ((0.1, 0.2, 0.3), (0.0, 0.0, 0.7071, 0.7071), True)])
+def test_a_tf_transform_that_is_no_rigid_transform_is_left_out(translation, quaternion, rigid):
+    """A /tf message with a number that is not finite, beyond any robot, or a quaternion far from unit length
+    (the fuzzing found NaN and 1e308 crash the interpolation) is left out and counted, not used."""
+    from types import SimpleNamespace
+
+    from selfcal.vision.rosbag import _transform
+
+    message = SimpleNamespace(transform=SimpleNamespace(
+        translation=SimpleNamespace(**dict(zip("xyz", translation))),
+        rotation=SimpleNamespace(**dict(zip("xyzw", quaternion)))))
+    T = _transform(message)
+    assert (T is not None) == rigid
+    if rigid:
+        expected = Rotation.from_quat(quaternion).as_matrix()
+        assert np.allclose(T[:3, :3], expected, atol=1e-12) and np.allclose(T[:3, 3], translation)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from selfcal.errors import InputError
-from selfcal.geometry import make_transform
+from selfcal.geometry import make_transform, quaternion_to_matrix
 from selfcal.io.images import decoder_messages, write_image
 from selfcal.io.tf_buffer import TfBuffer
 
@@ -54,11 +54,19 @@ def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _transform(message) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
+#: A /tf translation beyond this many metres is no robot's (selfcal.session.MAX_REACH_M refuses such poses too).
+TF_REACH_M = 1e5
 
+
+def _transform(message) -> np.ndarray | None:
+    """A geometry_msgs Transform as ``T (4, 4)``; None for one that is no rigid transform (a number that is not
+    finite, a translation beyond :data:`TF_REACH_M`, a quaternion far from unit length)."""
     t, q = message.transform.translation, message.transform.rotation
-    return make_transform(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), [t.x, t.y, t.z])
+    translation, quaternion = np.array([t.x, t.y, t.z], float), np.array([q.x, q.y, q.z, q.w], float)
+    if not (np.all(np.isfinite(translation)) and np.all(np.abs(translation) < TF_REACH_M)
+            and np.all(np.isfinite(quaternion)) and abs(np.linalg.norm(quaternion) - 1) < 0.01):
+        return None
+    return make_transform(quaternion_to_matrix(quaternion), translation)
 
 
 def decode_image(message, msgtype: str) -> np.ndarray:
@@ -124,6 +132,7 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
     buffer = TfBuffer(tf_tolerance_s)
     images: list[tuple[int, np.ndarray]] = []
     unreadable: list[str] = []
+    broken = 0
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             topics = {c.topic: c.msgtype for c in reader.connections}
@@ -142,8 +151,12 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
                         unreadable.append(f"{_stamp_ns(message.header) / 1e9:.3f} s: {error}")
                     continue
                 for transform in message.transforms:
-                    buffer.add(transform.header.frame_id, transform.child_frame_id, _stamp_ns(transform.header),
-                               _transform(transform), static=connection.topic == "/tf_static")
+                    T = _transform(transform)
+                    if T is None:
+                        broken += 1
+                        continue
+                    buffer.add(transform.header.frame_id, transform.child_frame_id, _stamp_ns(transform.header), T,
+                               static=connection.topic == "/tf_static")
     except InputError:
         raise
     except Exception as error:  # noqa: BLE001 - rosbags raises its own error types for damaged bags
@@ -151,6 +164,9 @@ def read_bag(path: str | Path, image_topic: str, base_frame: str, flange_frame: 
     buffer.chain(base_frame, flange_frame)  # a missing frame is an error before anything else
     notes = [f"{len(unreadable)} image(s) on {image_topic} left out, unreadable (the first at {unreadable[0]})"] \
         if unreadable else []
+    if broken:
+        notes.append(f"{broken} transform(s) on /tf or /tf_static left out: not a rigid transform (a number that is not "
+                     f"finite or beyond {TF_REACH_M:g} m, or a quaternion far from unit length)")
     return _select(images, buffer, base_frame, flange_frame, every, stationary, max_speed, notes)
 
 
