@@ -226,6 +226,17 @@ def test_the_tf_buffer_interpolates_and_refuses_gaps():
     assert np.isclose(linear, 10.0) and np.isclose(angular, 100.0)
 
 
+@pytest.mark.parametrize("edges, loop", [([("mount", "mount"), ("mount", "tool0")], "mount -> mount"),
+                                         ([("a", "b"), ("b", "a"), ("b", "tool0")], "b -> a -> b")])
+def test_a_tf_loop_is_named_not_followed_forever(edges, loop):
+    """The fuzzing found a frame that is its own parent: the walk up the tree never ended (a hang)."""
+    buffer = TfBuffer()
+    for parent, child in edges:
+        buffer.add(parent, child, 0, np.eye(4), static=True)
+    with pytest.raises(InputError, match=f"run in a loop \\({loop}\\): the recording is no tf tree"):
+        buffer.chain("base_link", "tool0")
+
+
 @pytest.mark.parametrize("encoding, channels, dtype", [("mono8", 1, np.uint8), ("bgr8", 3, np.uint8),
                                                        ("rgb8", 3, np.uint8), ("rgba8", 4, np.uint8),
                                                        ("mono16", 1, np.uint16)])

@@ -73,6 +73,9 @@ class TfBuffer:
             if frame not in self._parent:
                 raise InputError(f"the tf tree has no path from {source!r} up to {target!r}; its frames are "
                                  f"{', '.join(self.frames) or 'none'} (check --base-frame and --flange-frame)")
+            if frame in chain:  # a frame that is its own ancestor: a damaged recording, not a tree
+                raise InputError(f"the tf frames from {source!r} up to {target!r} run in a loop ("
+                                 f"{' -> '.join([*chain[chain.index(frame):], frame])}): the recording is no tf tree")
             chain.append(frame)
             frame = self._parent[frame]
         return chain
