@@ -225,7 +225,8 @@ def log_so3(R: np.ndarray) -> np.ndarray:
 def rotation_angle_deg(rotation: np.ndarray) -> float | np.ndarray:
     """Geodesic angle of rotations ``(..., 3, 3)`` in degrees."""
     rotation = np.asarray(rotation, dtype=float)
-    angles = np.degrees(np.linalg.norm(log_so3(rotation), axis=-1))
+    q = quaternions_xyzw(rotation)
+    angles = np.degrees(2.0 * np.arctan2(np.linalg.norm(q[..., :3], axis=-1), q[..., 3]))
     return float(angles) if rotation.ndim == 2 else angles
 
 

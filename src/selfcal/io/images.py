@@ -57,29 +57,35 @@ def decoder_messages() -> Iterator[list[str]]:
             capture.close()
 
 
-def read_image(path: str | Path, flags: int | None = None, what: str = "the image") -> np.ndarray:
-    """The image at ``path`` (OpenCV's ``flags``; 8-bit gray by default), or an InputError naming the file and the
-    reason."""
+def decode(data: np.ndarray, flags: int) -> tuple[np.ndarray | None, str | None]:
+    """The image OpenCV decodes from encoded bytes ``data`` (``flags`` as ``cv2.imdecode`` takes them), or None, and
+    what the decoders said meanwhile (or why OpenCV refused), or None."""
     import cv2  # the image commands' library, not the core's
 
-    flags = cv2.IMREAD_GRAYSCALE if flags is None else flags
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as error:
-        raise InputError(f"{path}: cannot read {what} ({error.strerror or error})") from None
     with decoder_messages() as said:
         try:
             image = cv2.imdecode(data, flags) if data.size else None
         except cv2.error as error:
-            image, said_by_opencv = None, ("it declares more pixels than OpenCV decodes"
-                                           if "MAX_IMAGE_PIXELS" in str(error) else str(error).strip().splitlines()[-1])
-        else:
-            said_by_opencv = None
+            return None, ("it declares more pixels than OpenCV decodes" if "MAX_IMAGE_PIXELS" in str(error)
+                          else str(error).strip().splitlines()[-1])
+    return image, "; ".join(said) or None
+
+
+def read_image(path: str | Path, flags: int | None = None, what: str = "the image") -> np.ndarray:
+    """The image at ``path`` (OpenCV's ``flags``; 8-bit gray by default), or an InputError naming the file and the
+    reason."""
+    import cv2
+
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as error:
+        raise InputError(f"{path}: cannot read {what} ({error.strerror or error})") from None
+    image, said = decode(data, cv2.IMREAD_GRAYSCALE if flags is None else flags)
     if image is None:
-        reason = said_by_opencv or "; ".join(said) or "not an image OpenCV can decode: damaged, truncated or empty?"
-        raise InputError(f"{path}: cannot read {what} ({reason})")
+        raise InputError(f"{path}: cannot read {what} "
+                         f"({said or 'not an image OpenCV can decode: damaged, truncated or empty?'})")
     if said:
-        warnings.warn(f"{path}: {'; '.join(said)} (read all the same)", InputWarning, stacklevel=2)
+        warnings.warn(f"{path}: {said} (read all the same)", InputWarning, stacklevel=2)
     return image
 
 

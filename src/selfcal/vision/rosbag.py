@@ -17,7 +17,7 @@ import numpy as np
 
 from selfcal.errors import InputError
 from selfcal.geometry import make_transform, quaternion_to_matrix
-from selfcal.io.images import decoder_messages, write_image
+from selfcal.io.images import decode, write_image
 from selfcal.io.tf_buffer import TfBuffer
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -74,14 +74,10 @@ def decode_image(message, msgtype: str) -> np.ndarray:
     CompressedImage (JPEG, PNG)."""
     if msgtype.endswith("CompressedImage"):
         data = np.asarray(message.data, dtype=np.uint8)
-        with decoder_messages() as said:
-            try:
-                image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
-            except cv2.error:  # more pixels than OpenCV decodes
-                image = None
+        image, said = decode(data, cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise InputError(f"a CompressedImage in format {message.format!r} of {data.size} bytes could not be decoded"
-                             + (f" ({'; '.join(said)})" if said else ""))
+                             + (f" ({said})" if said else ""))
         return image
     channels = {"mono8": 1, "8UC1": 1, "mono16": 1, "16UC1": 1, "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4}
     if message.encoding not in channels:

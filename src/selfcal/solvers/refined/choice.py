@@ -67,6 +67,7 @@ def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: 
     best = min(predictions, key=lambda p: p.rms_px)
     model, x = fits[chosen].model, fits[chosen].x
     K, T = model.K(x), model.T_mount_camera(x)
+    floor = {**IMMATERIAL_MOVE, length_unit: mm_to_length(IMMATERIAL_MOVE["mm"], length_unit)}
     for j in sorted(range(len(fits)), key=lambda i: predictions[i].rms_px):
         other = fits[j]
         if (len(other.model.spec.distortion.names) <= len(model.spec.distortion.names)
@@ -79,7 +80,6 @@ def lens_sensitivity(fits: list[Fit], predictions: list[Prediction], estimated: 
                    uncertainty.rotation_std_deg, "deg"),
                   ("the hand-eye translation", float(np.linalg.norm(T_other[:3, 3] - T[:3, 3])),
                    uncertainty.translation_std, length_unit)]
-        floor = {**IMMATERIAL_MOVE, length_unit: mm_to_length(IMMATERIAL_MOVE["mm"], length_unit)}
         far = [f"{name} by {value:.3g} {what} ({value / se:.1f} standard errors)" for name, value, se, what in moved
                if np.isfinite(se) and se > 0 and value > max(LENS_SENSITIVITY * se, floor[what])]
         if far:

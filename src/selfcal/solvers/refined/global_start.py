@@ -26,7 +26,7 @@ import numpy as np
 from selfcal.camera import Distortion, DistortionModel
 from selfcal.errors import DegenerateError
 from selfcal.fit_report import StartKind, StartReport
-from selfcal.geometry import make_transform, rotation_difference_deg
+from selfcal.geometry import invert_transform, make_transform, rotation_difference_deg
 from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
@@ -120,7 +120,7 @@ def _plausible(K: np.ndarray, width: float, height: float) -> bool:
 def _share_in_front(T_scene_camera: np.ndarray, points: np.ndarray, points_px: np.ndarray) -> float:
     """The share of the observations ``(S, N, 2)`` whose triangulated point ``(N, 3)`` lies in front of the camera
     ``(S, 4, 4)`` of its station."""
-    T_camera_scene = np.linalg.inv(T_scene_camera)
+    T_camera_scene = invert_transform(T_scene_camera)
     depth = np.einsum("sj,nj->sn", T_camera_scene[:, 2, :3], points) + T_camera_scene[:, 2, 3][:, None]
     seen = np.all(np.isfinite(points_px), axis=-1)
     return float(np.mean(depth[seen] > 0))
