@@ -28,7 +28,7 @@ def main() -> None:
     args = parser.parse_args()
     print("| pre-screen | search, 10 worlds (s) | mount errors after the search (deg) |\n|---|---|---|")
     for text in args.thresholds.split(","):
-        search.SCREEN_IN_FRONT = None if text == "none" else float(text)
+        search.SCREEN_IN_FRONT = 0.0 if text == "none" else float(text)
         total, errors = 0.0, []
         for seed, (stations, points) in enumerate(SIZES):
             world = random_world(np.random.default_rng(100 + seed), n_points=points, n_translations=0,

@@ -5,8 +5,15 @@ whole) skip where OpenCV is not installed."""
 from __future__ import annotations
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from helpers import HAS_CV2
+
+
+def pytest_configure(config):
+    """One BLAS thread per test process: the suite runs a process per core (pytest-xdist), and threads beside
+    them only contend; the systems are small anyway (``selfcal.solvers.calibrate`` limits itself the same way)."""
+    threadpool_limits(1, user_api="blas")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
 
 from selfcal.errors import SelfcalError
 from selfcal.motions import MotionPlan
@@ -135,6 +136,11 @@ def run_trials(worlds: list[World], points: np.ndarray, poses: np.ndarray, *, me
     dict of str to TrialResults
         A trial that a method refuses (degenerate under that noise) counts as a failure.
     """
+    with threadpool_limits(1, user_api="blas"):  # in this process, as in the workers (_one_blas_thread)
+        return _run_trials(worlds, points, poses, methods, planned_roles, progress, pool)
+
+
+def _run_trials(worlds, points, poses, methods, planned_roles, progress, pool) -> dict[str, TrialResults]:
     results = {}
     for name, options in methods.items():
         method = Method.parse(name)
@@ -195,8 +201,15 @@ def trial_pool(jobs: int) -> Iterator[Executor | None]:
         context.set_forkserver_preload([__name__])
     else:
         context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(jobs, mp_context=context) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_one_blas_thread) as pool:
         yield pool
+
+
+def _one_blas_thread() -> None:
+    """A trial's systems are small: BLAS threads cost more than they bring, and with a worker per core they
+    contend (a 135 x 135 Cholesky of the global search: 0.08 ms on one thread, 78 ms on two threads of a host
+    whose two cores are busy). The limit holds for the worker's life."""
+    threadpool_limits(1, user_api="blas")
 
 
 def simulate_trials(world: World, *, methods: dict, trials: int, rng: np.random.Generator,

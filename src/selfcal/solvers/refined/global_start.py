@@ -29,6 +29,7 @@ from selfcal.fit_report import StartKind, StartReport
 from selfcal.geometry import invert_transform, make_transform, rotation_difference_deg
 from selfcal.session import Session, Setup, scene_mount_poses
 from selfcal.solvers.refined.fixed_camera_start import fixed_camera_candidates
+from selfcal.solvers.refined.global_screen import screen_prefits
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
 from selfcal.noise import Loss
 from selfcal.solvers.engine.robust import fit_reprojection
@@ -127,26 +128,51 @@ def _share_in_front(T_scene_camera: np.ndarray, points: np.ndarray, points_px: n
 
 
 def _prefit(model: ReprojectionModel, points_px: np.ndarray, K: np.ndarray, T_mount_camera: np.ndarray,
-            iterations: int, size: tuple[float, float], robust: bool = False, in_front: float | None = None):
-    """Triangulate from the start, then Levenberg-Marquardt; ``(RMS px, x)``, or None when it cannot start, when
-    fewer than ``in_front`` of the observations triangulate in front of the camera, or when it ends at an
-    implausible camera."""
-    T_scene_mount = scene_mount_poses(model.obs.T_base_flange, model.spec.setup)
-    T_scene_camera = T_scene_mount @ T_mount_camera
+            size: tuple[float, float]):
+    """A finalist's pre-fit: triangulate from the start, then Levenberg-Marquardt to convergence with a Huber loss;
+    ``(RMS px, x)``, or None when it cannot start or ends at an implausible camera."""
+    T_scene_camera = scene_mount_poses(model.obs.T_base_flange, model.spec.setup) @ T_mount_camera
     points = triangulate_points(K, np.zeros(4), T_scene_camera, points_px)
     if not np.all(np.isfinite(points)):
         return None
-    if in_front is not None and _share_in_front(T_scene_camera, points, points_px) < in_front:
-        return None
     x0 = model.pack(K, Distortion(), T_mount_camera, points)
-    loss = Loss.HUBER if robust else Loss.LINEAR  # the robust cost is scipy's, comparable across starts
     try:
         with np.errstate(all="ignore"):
-            fit = fit_reprojection(model, x0, loss, HUBER_PX, ftol=1e-10, max_iterations=iterations)
+            # the robust cost is scipy's, comparable across starts
+            fit = fit_reprojection(model, x0, Loss.HUBER, HUBER_PX, ftol=1e-10, max_iterations=100)
     except (ValueError, np.linalg.LinAlgError):  # a start that runs into non-finite numbers is no start
         return None
     rms = float(np.sqrt(2 * fit.cost / len(fit.fun)))
     return (rms, fit.x) if np.isfinite(rms) and _plausible(model.K(fit.x), *size) else None
+
+
+def _screen(session: Session, observations: Observations, points_px: np.ndarray, starts: list,
+            size: tuple[float, float]) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """The screening pre-fit of every start whose points triangulate in front of its camera (at least
+    :data:`SCREEN_IN_FRONT` of the observations), all at once (:mod:`~selfcal.solvers.refined.global_screen`):
+    ``(RMS px, K, T_mount_camera)`` of those that end at a plausible camera, the best first."""
+    T_scene_mount = scene_mount_poses(session.T_base_flange, session.setup)
+    kept = []
+    for K, T in starts:
+        T_scene_camera = T_scene_mount @ T
+        points = triangulate_points(K, np.zeros(4), T_scene_camera, points_px)
+        if np.all(np.isfinite(points)) and _share_in_front(T_scene_camera, points, points_px) >= SCREEN_IN_FRONT:
+            kept.append((K, T, points))
+    if not kept:
+        return []
+    K = np.array([k for k, _, _ in kept])
+    T = np.array([t for _, t, _ in kept])
+    rms, intrinsics, R, t = screen_prefits(
+        invert_transform(T_scene_mount), observations.station, observations.point, observations.uv,
+        np.stack([K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2]], axis=1), T[:, :3, :3], T[:, :3, 3],
+        np.array([p for _, _, p in kept]), SCREEN_ITERATIONS)
+    screened = []
+    for b in np.flatnonzero(np.isfinite(rms)):
+        fu, fv, u0, v0 = intrinsics[b]
+        K_b = np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
+        if _plausible(K_b, *size):
+            screened.append((float(rms[b]), K_b, make_transform(R[b], t[b])))
+    return sorted(screened, key=lambda item: item[0])
 
 
 def global_start(session: Session) -> GlobalStart:
@@ -175,24 +201,17 @@ def global_start(session: Session) -> GlobalStart:
             starts.append((K, make_transform(R, np.zeros(3))))
     if session.setup == Setup.EYE_TO_HAND:  # a fixed camera: resected from the marks (its mount is T_base_camera)
         starts += fixed_camera_candidates(session.T_base_flange, points_px, cameras)
-    screened = []
-    for K, T in starts:
-        model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, setup=session.setup), observations, T[:3, :3])
-        result = _prefit(model, points_px, K, T, SCREEN_ITERATIONS, (width, height), in_front=SCREEN_IN_FRONT)
-        if result is not None:
-            screened.append((result[0], model, result[1]))
+    screened = _screen(session, observations, points_px, starts, (width, height))
     if not screened:
         raise DegenerateError("no start of the global search could triangulate the points in front of its camera: "
                               "start the refinement from a prior (--prior-intrinsics and --prior-mount)")
-    screened.sort(key=lambda item: item[0])
     finals = []
     robot_noise = (mm_to_length(FINALIST_ROBOT_NOISE[0], session.length_unit), np.radians(FINALIST_ROBOT_NOISE[1]))
-    for _, screen, x in screened[:FINALISTS]:
-        K, T = screen.K(x), screen.T_mount_camera(x)
+    for _, K, T in screened[:FINALISTS]:
         model = ReprojectionModel(ModelSpec(distortion=DistortionModel.K1, pixel_noise_px=1.0, robot_noise=robot_noise,
                                             setup=session.setup),
                                   observations, T[:3, :3])
-        result = _prefit(model, points_px, K, T, 100, (width, height), robust=True)
+        result = _prefit(model, points_px, K, T, (width, height))
         if result is not None:
             finals.append((result[0], model.K(result[1]), model.T_mount_camera(result[1])))
     if not finals:
