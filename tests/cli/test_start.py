@@ -43,19 +43,21 @@ def test_export_starts_without_scipy(result, format_name):
     assert imported("export", str(result), "--to", format_name) == "[]"
 
 
-def test_solve_starts_without_scipy_spatial(tmp_path):
-    """scipy.spatial (0.45 s to import, with its kd-trees and sparse matrices) is what solve's start paid for
-    most; the solvers' rotation conversions are numpy (``selfcal.geometry``), so solve imports scipy.linalg only."""
+@pytest.mark.parametrize("options", [["--method", "linear"], ["--no-validate"], []])
+def test_solve_of_a_small_session_imports_no_scipy(tmp_path, options):
+    """scipy.spatial (0.45 s to import, with its kd-trees and sparse matrices) and scipy.linalg (0.17 s) are what
+    solve's start paid for most; the solvers' rotation conversions are numpy (``selfcal.geometry``) and so are
+    the small systems' solves (``normal_equations.spd_solve``)."""
     session = tmp_path / "paper.json"
     from selfcal.io.session_file import write_session
 
     write_session(paper_world().to_session(), session)
     probe = PROBE.replace("{m.split('.')[0] for m in sys.modules} & {'scipy', 'yaml', 'cv2', 'matplotlib'}",
                           "{'.'.join(m.split('.')[:2]) for m in sys.modules if m.startswith('scipy.')}")
-    done = subprocess.run([sys.executable, "-c", probe, "solve", str(session), "--no-validate"], capture_output=True,
+    done = subprocess.run([sys.executable, "-c", probe, "solve", str(session), *options], capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert "scipy.spatial" not in done.stdout and "scipy.linalg" in done.stdout, done.stdout
+    assert done.stdout.splitlines()[-1] == "[]", done.stdout
 
 
 def test_every_listed_command_loads_and_says_what_it_does():

@@ -9,7 +9,7 @@ from selfcal.camera import Distortion
 from selfcal.geometry import exp_so3
 from selfcal.sim.world import random_world
 from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionModel
-from selfcal.solvers.engine.normal_equations import DenseNormal, reprojection_normal
+from selfcal.solvers.engine.normal_equations import NUMPY_SOLVE_MAX, DenseNormal, reprojection_normal, spd_solve
 
 
 def model_and_x(spec, seed=4):
@@ -63,3 +63,17 @@ def test_a_point_seen_once_makes_the_covariance_undetermined():
     lonely = ReprojectionModel(model.spec, obs, model.R_mount_camera0)
     covariance, condition = reprojection_normal(lonely, x).camera_covariance()
     assert np.isnan(covariance).all() and condition == np.inf
+
+
+@pytest.mark.parametrize("n", [3, NUMPY_SOLVE_MAX, NUMPY_SOLVE_MAX + 1, 200])
+def test_spd_solve_agrees_with_scipy_and_refuses_what_is_not_positive_definite(n):
+    from scipy.linalg import cho_factor, cho_solve
+
+    rng = np.random.default_rng(n)
+    J = rng.normal(size=(2 * n, n))
+    A, b = J.T @ J, rng.normal(size=(n, 2))
+    np.testing.assert_allclose(spd_solve(A, b), cho_solve(cho_factor(A), b), rtol=1e-9, atol=1e-12)
+    indefinite = A.copy()
+    indefinite[0, 0] = -1.0  # a negative diagonal entry: not positive definite
+    with pytest.raises(np.linalg.LinAlgError):
+        spd_solve(indefinite, b)

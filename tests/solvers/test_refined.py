@@ -79,11 +79,18 @@ def test_a_prior_with_distortion_starts_from_it():
     world = random_world(np.random.default_rng(9), n_points=12, n_translations=5, n_general=5,
                          depth_spread=0.2, skew=False, distortion=distortion)
     from selfcal.camera import Distortion
+    from selfcal.motions import MotionPlan
+    from selfcal.solvers.refined.fit import find_start
+
     prior = Prior(world.K * [[1.02], [0.99], [1]], world.T_flange_camera, Distortion.from_dict(distortion))
-    calibration = solve("refined", world.to_session(), distortion="k1k2", prior=prior, robot_noise=None)
+    session = world.to_session()
+    start = find_start(session, MotionPlan.of(session), prior)
+    assert start.report.kind == "prior" and start.distortion == prior.distortion
+    np.testing.assert_array_equal(start.K, prior.K)
+    # (iteration counts against a linear start do not show it: on exact data they are the rounding's, 13 or 21)
+    calibration = solve("refined", session, distortion="k1k2", prior=prior, robot_noise=None)
     assert_exact(calibration, world)
-    linear_start = solve("refined", world.to_session(), distortion="k1k2", robot_noise=None)
-    assert calibration.fit.iterations < linear_start.fit.iterations
+    assert calibration.fit.start.kind == "prior"
 
 
 def test_robust_loss_resists_an_outlier_and_lists_it():

@@ -200,6 +200,9 @@ class ReprojectionModel:
         n_int, n_dist = len(spec.intrinsic_names), len(spec.distortion_names)
         n_mount = 3 if spec.free_mount else 0
         self.n_stations = observations.T_base_flange.shape[0]
+        # the sums by point and by station of every normal_blocks call
+        self._by_point = _Groups(observations.point, observations.n_points)
+        self._by_station = _Groups(observations.station, self.n_stations)
         start = 0
         self.s_intrinsics = slice(start, start + n_int)
         start += n_int
@@ -363,7 +366,7 @@ class ReprojectionModel:
         P_xy[:, 1, 1] = 1.0 / z
         P_xy[:, 0, 2] = -xy[:, 0] / z
         P_xy[:, 1, 2] = -xy[:, 1] / z
-        G = np.einsum("ij,mjk,mkl->mil", A, D, P_xy)  # d(u, v) / dp_camera, (M, 2, 3)
+        G = (A @ D) @ P_xy  # d(u, v) / dp_camera, (M, 2, 3)
 
         if spec.free_mount:
             omega = x[self.s_rotation]
@@ -430,22 +433,22 @@ class ReprojectionModel:
         weighted_flat = weighted.reshape(2 * M, -1)
         U[:n_cal, :n_cal] = weighted_flat[:, :n_cal].T @ flat[:, :n_cal]
         g_camera[:n_cal] = flat[:, :n_cal].T @ r_pixel.ravel()
-        by_point = _Groups(obs.point, N)
+        by_point = self._by_point
         coupling = np.swapaxes(weighted, 1, 2) @ blocks.point  # (M, n_cal [+ 6], 3)
         W[:, :n_cal] = by_point.sum(coupling[:, :n_cal])
         if has_poses:
             per_obs = np.swapaxes(weighted, 1, 2) @ camera  # (M, n_cal + 6, n_cal + 6)
-            by_station = _Groups(obs.station, S)
+            by_station = self._by_station
             per_station = by_station.sum(per_obs)  # (S, ...)
             gradient = by_station.sum(np.einsum("mri,mr->mi", blocks.pose, r_pixel))  # (S, 6)
             prior_w = w[2 * M:].reshape(S, 6)
             prior_r = r[2 * M:].reshape(S, 6)
-            for s in range(S):
-                pose = slice(n_cal + 6 * s, n_cal + 6 * s + 6)
-                U[:n_cal, pose] = per_station[s, :n_cal, n_cal:]
-                U[pose, :n_cal] = per_station[s, n_cal:, :n_cal]
-                U[pose, pose] = per_station[s, n_cal:, n_cal:] + np.diag(prior_w[s] * blocks.prior ** 2)
-                g_camera[pose] = gradient[s] + prior_w[s] * blocks.prior * prior_r[s]
+            U[:n_cal, n_cal:] = per_station[:, :n_cal, n_cal:].transpose(1, 0, 2).reshape(n_cal, 6 * S)
+            U[n_cal:, :n_cal] = per_station[:, n_cal:, :n_cal].reshape(6 * S, n_cal)
+            poses = n_cal + 6 * np.arange(S)[:, None] + np.arange(6)  # (S, 6): each station's pose columns
+            U[poses[:, :, None], poses[:, None, :]] = per_station[:, n_cal:, n_cal:]
+            U[poses, poses] += prior_w * blocks.prior ** 2
+            g_camera[n_cal:] = (gradient + prior_w * blocks.prior * prior_r).ravel()
             station_columns = n_cal + 6 * obs.station[:, None] + np.arange(6)
             W[obs.point[:, None], station_columns] = coupling[:, n_cal:]  # each (point, station) pair once
         point_blocks = np.swapaxes(blocks.point * w_pixel, 1, 2) @ blocks.point

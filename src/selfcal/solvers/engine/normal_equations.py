@@ -9,12 +9,26 @@ as :func:`selfcal.solvers.engine.lm.levenberg_marquardt` expects: the damped sys
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from selfcal.solvers.engine.model import NormalBlocks, ReprojectionModel
 
 #: Reciprocal condition number of a column-scaled normal matrix below which a covariance is undetermined.
 SINGULAR_RCOND = 1e-14
+#: Systems of at most this many unknowns are solved with numpy's Cholesky test and LU solve, larger ones with
+#: scipy's Cholesky factorisation: as fast up to here (0.1 ms at 80 unknowns, one thread), and importing
+#: scipy.linalg costs a small session's ``selfcal solve`` a third of its start (docs/benchmarks.md, the CLI start).
+NUMPY_SOLVE_MAX = 80
+
+
+def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A^-1 b`` for a symmetric positive definite ``A (n, n)`` and ``b (n,)`` or ``(n, k)``;
+    ``numpy.linalg.LinAlgError`` when ``A`` is not positive definite."""
+    if len(A) <= NUMPY_SOLVE_MAX:
+        np.linalg.cholesky(A)  # LinAlgError unless positive definite
+        return np.linalg.solve(A, b)
+    from scipy.linalg import cho_factor, cho_solve
+
+    return cho_solve(cho_factor(A), b)
 
 
 def _safe_scale(diagonal: np.ndarray) -> np.ndarray:
@@ -34,7 +48,7 @@ class DenseNormal:
 
     def solve(self, damping: float) -> np.ndarray:
         """The scaled step of the damped system; ``LinAlgError`` when it is not positive definite."""
-        return -cho_solve(cho_factor(self.A + damping * np.diag(np.diag(self.A) + 1e-12)), self.gradient)
+        return -spd_solve(self.A + damping * np.diag(np.diag(self.A) + 1e-12), self.gradient)
 
     def quadratic(self, step: np.ndarray) -> float:
         """``step^T A step`` for a scaled step."""
@@ -93,7 +107,7 @@ class BlockNormal:
         U = self.U + damping * np.diag(np.diag(self.U) + 1e-12)
         V = self.V + damping * (np.einsum("nii->ni", self.V) + 1e-12)[:, :, None] * np.eye(3)
         V_inv, WV, S = self._reduce(U, V)
-        step_c = cho_solve(cho_factor(S), -self.g_c + WV @ self.g_p.ravel()) if len(S) else np.zeros(0)
+        step_c = spd_solve(S, -self.g_c + WV @ self.g_p.ravel()) if len(S) else np.zeros(0)
         step_p = -np.einsum("nij,nj->ni", V_inv, self.g_p + (self.W_flat.T @ step_c).reshape(-1, 3))
         return self._to_x(step_c, step_p)
 
@@ -115,7 +129,7 @@ class BlockNormal:
         number (several times faster); NaN when the system is not positive definite."""
         try:
             _, _, S = self._reduce(self.U, self.V)
-            inverse = cho_solve(cho_factor(S), np.eye(len(S)))
+            inverse = spd_solve(S, np.eye(len(S)))
         except np.linalg.LinAlgError:
             return np.full(len(self.camera_index), np.nan)
         return np.diagonal(inverse) / self.scale_c ** 2
