@@ -7,26 +7,39 @@ import pytest
 
 from selfcal.sim.world import random_world
 from selfcal.solvers import calibrate
+from selfcal.solvers.refined.noise import START_ROBOT_NOISE
 
 from helpers import assert_exact
 
 TRUE_MODELS = {"none": {}, "k1": {"k1": -0.12}, "k1k2": {"k1": -0.15, "k2": 0.12}}
 
 
-def chosen_model(seed: int, truth: str) -> tuple[str, object]:
+def lens_session(seed: int, truth: str):
     world = random_world(np.random.default_rng(seed), n_points=20, n_translations=5, n_general=8, depth_spread=0.2,
                          skew=False, distortion=TRUE_MODELS[truth] or None)
-    session = world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=0.3)
-    calibration = calibrate(session, "refined", pixel_noise_px=0.3)
-    return calibration.fit.distortion, calibration
+    return world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=0.3)
+
+
+#: The information criterion's pre-screen chooses at the start's robot noise, before the noise is estimated and the
+#: candidates are cross-validated: those stages left out, the same choice (test_the_prescreen_is_made_before_...).
+PRESCREEN_ONLY = {"robot_noise": START_ROBOT_NOISE, "folds": None}
 
 
 def right_share(truth: str, trials: int, *, prescreen: bool = False) -> float:
     """The share of worlds whose chosen lens model (``prescreen``: the information criterion's) is the true one."""
     def model(seed: int) -> str:
-        chosen, calibration = chosen_model(seed, truth)
-        return calibration.fit.lens.chosen if prescreen else chosen
+        calibration = calibrate(lens_session(seed, truth), "refined", pixel_noise_px=0.3,
+                                **(PRESCREEN_ONLY if prescreen else {}))
+        return calibration.fit.lens.chosen if prescreen else calibration.fit.distortion
     return float(np.mean([model(7000 + 10 * t) == truth for t in range(trials)]))
+
+
+@pytest.mark.parametrize("truth", list(TRUE_MODELS))
+def test_the_prescreen_is_made_before_the_noise_estimate_and_the_cross_validation(truth):
+    for seed in (7000, 7010):
+        default = calibrate(lens_session(seed, truth), "refined", pixel_noise_px=0.3).fit.lens
+        prescreen = calibrate(lens_session(seed, truth), "refined", pixel_noise_px=0.3, **PRESCREEN_ONLY).fit.lens
+        assert prescreen.chosen == default.chosen and prescreen.scores == default.scores
 
 
 @pytest.mark.parametrize("truth", list(TRUE_MODELS))

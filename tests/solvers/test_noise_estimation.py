@@ -13,22 +13,28 @@ from selfcal.solvers.options import Prior
 from helpers import run_cli
 
 
-def estimate(seed: int, pixel: float, mm: float, deg: float, n_general: int = 16):
+def estimate(seed: int, pixel: float, mm: float, deg: float, n_general: int = 16, **options):
     world = random_world(np.random.default_rng(seed), n_points=15, n_translations=8, n_general=n_general,
                          depth_spread=0.2, skew=False)
     session = world.to_session(rng=np.random.default_rng(seed + 1), image_noise_px=pixel, motion_noise_mm=mm,
                                rotation_noise_deg=deg)
     # a prior start: with rotation noise no recorded translation is pure
     return world, session, calibrate(session, "refined", robot_noise="auto", pixel_noise_px=1.0,
-                                     prior=Prior(world.K, world.T_flange_camera))
+                                     prior=Prior(world.K, world.T_flange_camera), **options)
 
 
 def relative_errors(trials: int, pixel: float, mm: float, deg: float) -> np.ndarray:
+    """The estimates' relative errors, each from a solve without the cross-validation (it comes after the
+    estimate and leaves it as it is: test_the_estimate_does_not_depend_on_the_cross_validation)."""
     out = []
     for t in range(trials):
-        e = estimate(300 + 10 * t, pixel, mm, deg)[2].fit.noise
+        e = estimate(300 + 10 * t, pixel, mm, deg, folds=None)[2].fit.noise
         out.append([e.pixel_px / pixel - 1, e.position_mm / mm - 1, e.rotation_deg / deg - 1])
     return np.abs(np.array(out))
+
+
+def test_the_estimate_does_not_depend_on_the_cross_validation():
+    assert estimate(300, 0.3, 0.5, 0.05)[2].fit.noise == estimate(300, 0.3, 0.5, 0.05, folds=None)[2].fit.noise
 
 
 def test_the_noise_of_image_and_robot_is_estimated():
