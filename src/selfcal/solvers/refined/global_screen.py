@@ -108,7 +108,8 @@ def _scale(diagonal: np.ndarray) -> np.ndarray:
 
 def _damped_steps(U, W, V, g_c, g_p, damping):
     """The scaled steps ``(B, 10)``, ``(B, N, 3)`` of the damped, column-scaled system with the points eliminated,
-    and the scales; NaN for a candidate whose damped system is singular."""
+    the scales and the decrease of the cost the linear model predicts ``(B,)``; NaN steps for a candidate whose
+    damped system is singular."""
     s_c = _scale(np.einsum("bii->bi", U))
     s_p = _scale(np.einsum("bnii->bni", V))
     U = U / (s_c[:, :, None] * s_c[:, None, :])
@@ -147,6 +148,7 @@ def _inverse(A: np.ndarray) -> np.ndarray:
 
 
 def _solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``S^-1 rhs`` for stacks ``(B, n, n)`` and ``(B, n)``; NaN for a singular one."""
     try:
         return np.linalg.solve(S, rhs[..., None])[..., 0]
     except np.linalg.LinAlgError:
