@@ -4,7 +4,8 @@ Cameras are mounted in a few orientations: the candidates are the 24 axis-aligne
 camera's axes along the flange's, either way) times :data:`FIELDS_OF_VIEW` (the horizontal field of view
 setting ``fu = fv``), the principal point at the image centre and the camera at the flange origin. Each is
 scored by a cheap pre-fit — Levenberg-Marquardt on the reprojection error of at most :data:`PREFIT_POINTS`
-of the best-seen points, poses taken as exact, no distortion, :data:`SCREEN_ITERATIONS` iterations — and
+of the best-seen points, poses taken as exact, no distortion, :data:`SCREEN_ITERATIONS` iterations, every
+candidate at once (:mod:`selfcal.solvers.refined.global_screen`) — and
 the :data:`FINALISTS` best are pre-fitted to convergence, with the robot's pose noise, a radial ``k1`` and
 a Huber loss (:data:`HUBER_PX`) in the model. The lowest RMS wins; the finalists that reach
 the same calibration (rotation within 0.5 deg, fu within 1 %) count as agreeing, and the RMS of the best
