@@ -209,6 +209,9 @@ def test_bag_errors_name_the_topic_and_the_frames(world_and_images, tmp_path):
     code, _, err = run_cli(*base, "--image-topic", "/camera/image", "--base-frame", "base_link", "--flange-frame",
                            "tool0", "--poses", "p.csv")
     assert code == 2 and "a bag brings its own images and poses" in err
+    code, _, err = run_cli(*base, "--image-topic", "/camera/image", "--base-frame", "base_link", "--flange-frame",
+                           "tool0", "--tf-tolerance", "1e308")  # the fuzzing's find: in nanoseconds, an overflow
+    assert code == 2 and "--tf-tolerance" in err and "must be at most 86400" in err and len(err.splitlines()) == 1
 
 
 def test_the_tf_buffer_interpolates_and_refuses_gaps():

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from selfcal.cli.options import POSITIVE, existing_file, parse_numbers, parse_prior, pixel_noise_option, prior_options
+from selfcal.cli.options import FiniteFloat, existing_file, parse_numbers, parse_prior, pixel_noise_option, prior_options
 from selfcal.errors import InputError
 from selfcal.io.output import refuse_overwriting_inputs, swap_in
 from selfcal.io.pose_files import pair_images_with_poses, pair_list_with_poses
@@ -44,8 +44,9 @@ NOTES_SHOWN = 20
 @click.option("--stationary", is_flag=True, help="--bag: one image per stop of the robot (the middle of each still run).")
 @click.option("--max-speed", default="5,0.5", show_default=True, metavar="MM_S,DEG_S",
               help="--bag: images taken while the flange moved faster are left out.")
-@click.option("--tf-tolerance", type=POSITIVE, default=0.05, show_default=True, metavar="S",
-              help="--bag: largest gap between an image's stamp and the nearest tf record of a moving link.")
+@click.option("--tf-tolerance", type=FiniteFloat(0.0, open_low=True, high=86400.0), default=0.05, show_default=True,
+              metavar="S", help="--bag: largest gap between an image's stamp and the nearest tf record of a moving "
+                                "link (at most a day).")
 @click.option("--units", type=click.Choice(["mm", "m"]), default=None,
               help="Length unit of the poses (required unless the format defines it).")
 @click.option("--angle-unit", type=click.Choice(["deg", "rad"]), default=None,
