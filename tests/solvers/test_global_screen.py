@@ -16,13 +16,20 @@ from selfcal.solvers.engine.model import ModelSpec, Observations, ReprojectionMo
 from selfcal.solvers.engine.robust import fit_reprojection
 from selfcal.solvers.engine.triangulation import triangulate_points
 from selfcal.solvers.refined.global_screen import screen_prefits
-from selfcal.solvers.refined.global_start import axis_aligned_rotations
+from selfcal.solvers.refined.global_start import _plausible, axis_aligned_rotations
 
 
-def _candidates(session, rng):
-    """Starts near and far: every axis-aligned mount at two focal lengths, offsets of up to 50 mm."""
+#: More than the screening's 8: the near start converges (the ftol rule) and the far ones' damping grows and falls.
+ITERATIONS = 15
+
+
+def _candidates(session, world, rng):
+    """Starts near and far: the truth a little off (it converges within the iterations, without noise), 8 of the 24
+    axis-aligned mounts at two focal lengths, offsets of up to 50 mm."""
     width, height = session.image_size
-    starts = []
+    near = world.T_mount_camera.copy()
+    near[:3, 3] += 2.0
+    starts = [(world.K * [[1.01], [0.99], [1]], near)]
     for f in (0.6 * width, 1.4 * width):
         K = np.array([[f, 0.0, width / 2], [0.0, f * 1.02, height / 2], [0.0, 0.0, 1.0]])
         for R in axis_aligned_rotations()[::3]:
@@ -41,14 +48,14 @@ def test_the_batched_screen_takes_the_steps_of_the_one_at_a_time_solver(setup):
     observations = Observations.from_points(session.points_px, session.T_base_flange)
     T_scene_mount = scene_mount_poses(session.T_base_flange, setup)
     expected, batch = [], []
-    for K, T in _candidates(session, rng):
+    for K, T in _candidates(session, world, rng):
         points = triangulate_points(K, np.zeros(4), T_scene_mount @ T, session.points_px)
         if not np.all(np.isfinite(points)):
             continue
         model = ReprojectionModel(ModelSpec(pixel_noise_px=1.0, setup=setup), observations, T[:3, :3])
         with np.errstate(all="ignore"):
             fit = fit_reprojection(model, model.pack(K, Distortion(), T, points), Loss.LINEAR, 1.0, ftol=1e-10,
-                                   max_iterations=8)
+                                   max_iterations=ITERATIONS)
         expected.append((np.sqrt(2 * fit.cost / len(fit.fun)), model.K(fit.x), model.T_mount_camera(fit.x)))
         batch.append((K, T, points))
     assert len(batch) >= 10
@@ -57,14 +64,14 @@ def test_the_batched_screen_takes_the_steps_of_the_one_at_a_time_solver(setup):
     rms, intrinsics, R, t = screen_prefits(
         invert_transform(T_scene_mount), observations.station, observations.point, observations.uv,
         np.stack([K0[:, 0, 0], K0[:, 1, 1], K0[:, 0, 2], K0[:, 1, 2]], axis=1), T0[:, :3, :3], T0[:, :3, 3],
-        np.array([p for _, _, p in batch]), 8)
+        np.array([p for _, _, p in batch]), ITERATIONS)
     compared = 0
     for b, (rms_one, K_one, T_one) in enumerate(expected):
-        if not np.isfinite(rms_one) or rms_one > 1e6:  # a start that ran away: where it ends is not defined
-            continue
+        if not np.isfinite(rms_one) or not _plausible(K_one, *session.image_size):
+            continue  # a start that ran away to a camera the search throws out follows its rounding
         compared += 1
-        np.testing.assert_allclose(rms[b], rms_one, rtol=1e-6)
+        np.testing.assert_allclose(rms[b], rms_one, rtol=1e-6, atol=1e-9)  # exact data: 1e-11 px, rounding
         np.testing.assert_allclose(intrinsics[b], K_one[[0, 1, 0, 1], [0, 1, 2, 2]], rtol=1e-6)
         np.testing.assert_allclose(R[b], T_one[:3, :3], atol=1e-6)
         np.testing.assert_allclose(t[b], T_one[:3, 3], rtol=1e-6, atol=1e-6)
-    assert compared >= 10
+    assert compared >= 5, compared

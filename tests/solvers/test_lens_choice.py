@@ -21,7 +21,9 @@ def lens_session(seed: int, truth: str):
 
 
 #: The information criterion's pre-screen chooses at the start's robot noise, before the noise is estimated and the
-#: candidates are cross-validated: those stages left out, the same choice (test_the_prescreen_is_made_before_...).
+#: candidates are cross-validated: those stages left out, the same choice (test_the_prescreen_is_made_before_...),
+#: unless the outlier screening leaves observations out, when the choice reported is the re-solve's (none did in
+#: the 24 worlds of the three truths compared when this was written).
 PRESCREEN_ONLY = {"robot_noise": START_ROBOT_NOISE, "folds": None}
 
 

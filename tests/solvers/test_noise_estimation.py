@@ -25,7 +25,8 @@ def estimate(seed: int, pixel: float, mm: float, deg: float, n_general: int = 16
 
 def relative_errors(trials: int, pixel: float, mm: float, deg: float) -> np.ndarray:
     """The estimates' relative errors, each from a solve without the cross-validation (it comes after the
-    estimate and leaves it as it is: test_the_estimate_does_not_depend_on_the_cross_validation)."""
+    estimate and leaves it as it is, test_the_estimate_does_not_depend_on_the_cross_validation, unless the outlier
+    screening leaves observations out and solves again)."""
     out = []
     for t in range(trials):
         e = estimate(300 + 10 * t, pixel, mm, deg, folds=None)[2].fit.noise

@@ -77,3 +77,7 @@ def test_spd_solve_agrees_with_scipy_and_refuses_what_is_not_positive_definite(n
     indefinite[0, 0] = -1.0  # a negative diagonal entry: not positive definite
     with pytest.raises(np.linalg.LinAlgError):
         spd_solve(indefinite, b)
+    broken = A.copy()
+    broken[1, 1] = np.nan
+    with pytest.raises(ValueError):
+        spd_solve(broken, b)

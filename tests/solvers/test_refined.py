@@ -87,10 +87,13 @@ def test_a_prior_with_distortion_starts_from_it():
     start = find_start(session, MotionPlan.of(session), prior)
     assert start.report.kind == "prior" and start.distortion == prior.distortion
     np.testing.assert_array_equal(start.K, prior.K)
-    # (iteration counts against a linear start do not show it: on exact data they are the rounding's, 13 or 21)
     calibration = solve("refined", session, distortion="k1k2", prior=prior, robot_noise=None)
     assert_exact(calibration, world)
-    assert calibration.fit.start.kind == "prior"
+    # The fit starts where the prior says, its distortion included: from the exact camera it stops at once (2
+    # evaluations; 12-13 from the same prior without its distortion). Iteration counts against a linear start do
+    # not show it: on exact data they are the rounding's, 13 or 21.
+    at_the_truth = Prior(world.K, world.T_flange_camera, Distortion.from_dict(distortion))
+    assert solve("refined", session, distortion="k1k2", prior=at_the_truth, robot_noise=None).fit.iterations <= 3
 
 
 def test_robust_loss_resists_an_outlier_and_lists_it():

@@ -207,8 +207,8 @@ def trial_pool(jobs: int) -> Iterator[Executor | None]:
 
 def _one_blas_thread() -> None:
     """A trial's systems are small: BLAS threads cost more than they bring, and with a worker per core they
-    contend (a 135 x 135 Cholesky of the global search: 0.08 ms on one thread, 78 ms on two threads of a host
-    whose two cores are busy). The limit holds for the worker's life."""
+    contend (a global search finalist's Cholesky factorisation, 137 unknowns: about 0.1 ms on one thread, 78 ms
+    on two threads of a host whose two cores are busy). The limit holds for the worker's life."""
     threadpool_limits(1, user_api="blas")
 
 

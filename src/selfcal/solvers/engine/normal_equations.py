@@ -22,8 +22,11 @@ NUMPY_SOLVE_MAX = 80
 
 def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^-1 b`` for a symmetric positive definite ``A (n, n)`` and ``b (n,)`` or ``(n, k)``;
-    ``numpy.linalg.LinAlgError`` when ``A`` is not positive definite."""
+    ``numpy.linalg.LinAlgError`` when ``A`` is not positive definite, ``ValueError`` when it holds NaN or
+    infinity (both as scipy's ``cho_factor``)."""
     if len(A) <= NUMPY_SOLVE_MAX:
+        if not np.all(np.isfinite(A)):  # as scipy's check_finite: numpy's Cholesky passes NaN through
+            raise ValueError("the system holds infinite or NaN numbers")
         np.linalg.cholesky(A)  # LinAlgError unless positive definite
         return np.linalg.solve(A, b)
     from scipy.linalg import cho_factor, cho_solve

@@ -179,7 +179,7 @@ def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.nda
     Returns
     -------
     rms : numpy.ndarray, shape (B,)
-        The RMS pixel residual where each stopped (NaN when it ran into non-finite numbers).
+        The RMS pixel residual where each stopped (NaN for a start whose residuals are not finite).
     intrinsics, R, t : numpy.ndarray
         Where each stopped.
     """
@@ -225,7 +225,8 @@ def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.nda
             update = np.where(ratio > 0, np.maximum(1 / 3, 1 - (2 * ratio - 1) ** 3), 1.0)
             damping[taken] = np.maximum(damping[taken] * update[accepted], 1e-15)
             damping[b[solvable & ~accepted]] *= 4
-            stopped = converged | (damping[b] > MAX_DAMPING)
+            # given up only after a step that failed, as in lm.py (an accepted step may leave the damping high)
+            stopped = converged | (~accepted & (damping[b] > MAX_DAMPING))
             active[b[stopped]] = False
             pending[k[accepted | stopped]] = False
         if not active.any():
