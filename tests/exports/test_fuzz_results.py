@@ -86,3 +86,20 @@ def test_the_field_a_result_gets_wrong_is_named(tmp_path, path, value, field):
     file.write_text(json.dumps(_replaced(VALID, path, value)))
     with pytest.raises(InputError, match=rf"{file}: a selfcal-result/1 file, but its field '{field}"):
         load_result(file)
+
+
+PREDICTION = {"rms_px": 0.31, "rms_px_std": 0.017, "distance_mm": 0.2, "per_station": {"t1": 0.3, "g1": float("nan")},
+              "per_point": {"a": 0.3}, "folds": 5, "predicted": 40}
+
+
+@pytest.mark.parametrize("field, value", [("rms_px", float("-inf")), ("rms_px", float("nan")), ("rms_px_std", -1.0),
+                                          ("distance_mm", float("inf")), ("per_point", {"a": float("-inf")})])
+def test_a_held_out_prediction_that_is_no_residual_is_named(tmp_path, field, value):
+    """The report fuzzing's find: a prediction of -inf px reached the page as '-inf +- 0.017 px'."""
+    file = tmp_path / "result.json"
+    file.write_text(json.dumps({**VALID, "prediction": PREDICTION}))
+    assert load_result(file).prediction.rms_px == 0.31  # a station without held-out observations: NaN is allowed
+    file.write_text(json.dumps({**VALID, "prediction": {**PREDICTION, field: value}}))
+    with pytest.raises(InputError, match=rf"{file}: a selfcal-result/1 file, but its field 'prediction' must be "
+                                         "held-out residuals in pixels"):
+        load_result(file)

@@ -192,6 +192,12 @@ def result_problem(calibration: Calibration) -> tuple[str, str] | None:
         values = [residuals.rms_px, residuals.max_px, *residuals.per_station.values(), *residuals.per_point.values()]
         if not all(np.isnan(v) or 0 <= v < MAX_PIXELS for v in values):  # NaN: a station without observations
             return "residuals", f"residuals in pixels (from 0 to {MAX_PIXELS:.0e})"
+    prediction = calibration.prediction
+    if prediction is not None:
+        spread = [prediction.rms_px_std, prediction.distance_mm, *prediction.per_station.values(),
+                  *prediction.per_point.values()]
+        if not (0 <= prediction.rms_px < MAX_PIXELS and all(np.isnan(v) or 0 <= v < MAX_PIXELS for v in spread)):
+            return "prediction", f"held-out residuals in pixels (from 0 to {MAX_PIXELS:.0e})"
     points = calibration.points_scene
     if points is not None and (points.ndim != 2 or points.shape[1] != 3):
         return f"points_{calibration.points_frame}", "a position [x, y, z] per point"
