@@ -59,19 +59,15 @@ def test_the_batched_screen_takes_the_steps_of_the_one_at_a_time_solver(setup):
         expected.append((np.sqrt(2 * fit.cost / len(fit.fun)), model.K(fit.x), model.T_mount_camera(fit.x)))
         batch.append((K, T, points))
     assert len(batch) >= 10
-    K0 = np.array([k for k, _, _ in batch])
-    T0 = np.array([t for _, t, _ in batch])
-    rms, intrinsics, R, t = screen_prefits(
-        invert_transform(T_scene_mount), observations.station, observations.point, observations.uv,
-        np.stack([K0[:, 0, 0], K0[:, 1, 1], K0[:, 0, 2], K0[:, 1, 2]], axis=1), T0[:, :3, :3], T0[:, :3, 3],
-        np.array([p for _, _, p in batch]), ITERATIONS)
+    rms, K, T = screen_prefits(invert_transform(T_scene_mount), observations, np.array([k for k, _, _ in batch]),
+                               np.array([t for _, t, _ in batch]), np.array([p for _, _, p in batch]), ITERATIONS)
     compared = 0
     for b, (rms_one, K_one, T_one) in enumerate(expected):
         if not np.isfinite(rms_one) or not _plausible(K_one, *session.image_size):
             continue  # a start that ran away to a camera the search throws out follows its rounding
         compared += 1
         np.testing.assert_allclose(rms[b], rms_one, rtol=1e-6, atol=1e-9)  # exact data: 1e-11 px, rounding
-        np.testing.assert_allclose(intrinsics[b], K_one[[0, 1, 0, 1], [0, 1, 2, 2]], rtol=1e-6)
-        np.testing.assert_allclose(R[b], T_one[:3, :3], atol=1e-6)
-        np.testing.assert_allclose(t[b], T_one[:3, 3], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(K[b], K_one, rtol=1e-6)
+        np.testing.assert_allclose(T[b, :3, :3], T_one[:3, :3], atol=1e-6)
+        np.testing.assert_allclose(T[b, :3, 3], T_one[:3, 3], rtol=1e-6, atol=1e-6)
     assert compared >= 5, compared

@@ -34,7 +34,8 @@ def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return cho_solve(cho_factor(A), b)
 
 
-def _safe_scale(diagonal: np.ndarray) -> np.ndarray:
+def safe_scale(diagonal: np.ndarray) -> np.ndarray:
+    """Column scales ``sqrt(diagonal)`` of a normal matrix, 1 where the diagonal is 0 (an unknown nothing sees)."""
     scale = np.sqrt(np.clip(diagonal, 0.0, None))
     scale[scale == 0] = 1.0
     return scale
@@ -44,7 +45,7 @@ class DenseNormal:
     """``J^T J`` and ``J^T r`` of a dense Jacobian ``J (m, n)`` and residuals ``r (m,)``."""
 
     def __init__(self, J: np.ndarray, r: np.ndarray):
-        self.scale = _safe_scale(np.einsum("ij,ij->j", J, J))
+        self.scale = safe_scale(np.einsum("ij,ij->j", J, J))
         Js = J / self.scale
         self.A = Js.T @ Js
         self.gradient = Js.T @ r
@@ -75,8 +76,8 @@ class BlockNormal:
         self.blocks = blocks
         self.camera_index, self.point_index = camera_index, point_index
         self.size = len(camera_index) + point_index.size
-        scale_c = _safe_scale(np.diag(blocks.U))
-        scale_p = _safe_scale(np.einsum("nii->ni", blocks.V))
+        scale_c = safe_scale(np.diag(blocks.U))
+        scale_p = safe_scale(np.einsum("nii->ni", blocks.V))
         self.U = blocks.U / np.outer(scale_c, scale_c)
         self.W = blocks.W / (scale_c[None, :, None] * scale_p[:, None, :])
         self.V = blocks.V / (scale_p[:, :, None] * scale_p[:, None, :])

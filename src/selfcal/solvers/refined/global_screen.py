@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from selfcal.geometry import exp_so3, left_jacobian, skew_matrix
+from selfcal.solvers.engine.model import Observations
+from selfcal.solvers.engine.normal_equations import safe_scale
 
 #: Damping beyond which a candidate's step is given up (as in the one-at-a-time solver).
 MAX_DAMPING = 1e12
@@ -102,23 +104,20 @@ class _Observations:
                 by_point[..., 39:])
 
 
-def _scale(diagonal: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.where(diagonal > 0, diagonal, 1.0))
+def _scaled(U, W, V, g_c, g_p):
+    """The column-scaled system (each unknown's diagonal entry 1) and its scales ``(B, 10)``, ``(B, N, 3)``."""
+    s_c = safe_scale(np.einsum("bii->bi", U))
+    s_p = safe_scale(np.einsum("bnii->bni", V))
+    return (U / (s_c[:, :, None] * s_c[:, None, :]), W / (s_c[:, None, :, None] * s_p[:, :, None, :]),
+            V / (s_p[..., :, None] * s_p[..., None, :]), g_c / s_c, g_p / s_p, s_c, s_p)
 
 
 def _damped_steps(U, W, V, g_c, g_p, damping):
-    """The scaled steps ``(B, 10)``, ``(B, N, 3)`` of the damped, column-scaled system with the points eliminated,
-    the scales and the decrease of the cost the linear model predicts ``(B,)``; NaN steps for a candidate whose
-    damped system is singular."""
-    s_c = _scale(np.einsum("bii->bi", U))
-    s_p = _scale(np.einsum("bnii->bni", V))
-    U = U / (s_c[:, :, None] * s_c[:, None, :])
-    W = W / (s_c[:, None, :, None] * s_p[:, :, None, :])
-    V = V / (s_p[..., :, None] * s_p[..., None, :])
-    g_c, g_p = g_c / s_c, g_p / s_p
-    eye_c, eye_p = np.eye(U.shape[-1]), np.eye(3)
-    U_d = U + damping[:, None, None] * (np.einsum("bii->bi", U) + 1e-12)[:, :, None] * eye_c
-    V_d = V + damping[:, None, None, None] * (np.einsum("bnii->bni", V) + 1e-12)[..., None] * eye_p
+    """The scaled steps ``(B, 10)``, ``(B, N, 3)`` of the damped, column-scaled system (:func:`_scaled`) with the
+    points eliminated, and the decrease of the cost the linear model predicts ``(B,)``; NaN steps for a candidate
+    whose damped system is singular."""
+    U_d = U + damping[:, None, None] * (np.einsum("bii->bi", U) + 1e-12)[:, :, None] * np.eye(U.shape[-1])
+    V_d = V + damping[:, None, None, None] * (np.einsum("bnii->bni", V) + 1e-12)[..., None] * np.eye(3)
     with np.errstate(all="ignore"):
         V_inv = _inverse(V_d)
         WV = W @ V_inv  # (B, N, 10, 3)
@@ -129,7 +128,7 @@ def _damped_steps(U, W, V, g_c, g_p, damping):
     quadratic = (np.einsum("bi,bij,bj->b", step_c, U, step_c) + 2 * np.einsum("bi,bnij,bnj->b", step_c, W, step_p)
                  + np.einsum("bni,bnij,bnj->b", step_p, V, step_p))
     predicted = -(np.einsum("bi,bi->b", g_c, step_c) + np.einsum("bni,bni->b", g_p, step_p)) - 0.5 * quadratic
-    return step_c, step_p, s_c, s_p, predicted
+    return step_c, step_p, predicted
 
 
 def _inverse(A: np.ndarray) -> np.ndarray:
@@ -155,24 +154,19 @@ def _solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         return np.einsum("bij,bj->bi", _inverse(S), rhs)
 
 
-def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.ndarray, uv: np.ndarray,
-                   intrinsics: np.ndarray, R: np.ndarray, t: np.ndarray, X: np.ndarray, iterations: int,
-                   ftol: float = 1e-10, xtol: float = 1e-12, gtol: float = 1e-12):
+def screen_prefits(T_mount_scene: np.ndarray, observations: Observations, K: np.ndarray, T_mount_camera: np.ndarray,
+                   X: np.ndarray, iterations: int, ftol: float = 1e-10, xtol: float = 1e-12, gtol: float = 1e-12):
     """Levenberg-Marquardt of every candidate for at most ``iterations`` accepted steps.
 
     Parameters
     ----------
     T_mount_scene : numpy.ndarray, shape (S, 4, 4)
         Each station's mount in the frame the points are fixed in, inverted.
-    station, point : numpy.ndarray of int, shape (M,)
-    uv : numpy.ndarray, shape (M, 2)
-        Observed pixels.
-    intrinsics : numpy.ndarray, shape (B, 4)
-        The candidates' ``fu, fv, u0, v0``.
-    R : numpy.ndarray, shape (B, 3, 3)
-        ``R_mount_camera`` of each candidate.
-    t : numpy.ndarray, shape (B, 3)
-        ``t_mount_camera``.
+    observations : Observations
+        The observed pixels, by station and point.
+    K : numpy.ndarray, shape (B, 3, 3)
+        The candidates' intrinsics (the skew is taken as 0).
+    T_mount_camera : numpy.ndarray, shape (B, 4, 4)
     X : numpy.ndarray, shape (B, N, 3)
         The points in the scene frame (triangulated from each candidate).
 
@@ -180,12 +174,14 @@ def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.nda
     -------
     rms : numpy.ndarray, shape (B,)
         The RMS pixel residual where each stopped (NaN for a start whose residuals are not finite).
-    intrinsics, R, t : numpy.ndarray
+    K, T_mount_camera : numpy.ndarray, shapes (B, 3, 3) and (B, 4, 4)
         Where each stopped.
     """
-    R0 = np.asarray(R, dtype=float)
-    obs = _Observations(np.asarray(T_mount_scene, dtype=float), station, point, uv, X.shape[1])
-    state = _State(np.array(intrinsics, dtype=float), np.zeros((len(R0), 3)), np.array(t, dtype=float),
+    K, T_mount_camera = np.asarray(K, dtype=float), np.asarray(T_mount_camera, dtype=float)
+    R0 = T_mount_camera[:, :3, :3]
+    obs = _Observations(np.asarray(T_mount_scene, dtype=float), observations.station, observations.point,
+                        observations.uv, X.shape[1])
+    state = _State(K[:, [0, 1, 0, 1], [0, 1, 2, 2]], np.zeros((len(R0), 3)), T_mount_camera[:, :3, 3].copy(),
                    np.array(X, dtype=float), R0)
     with np.errstate(all="ignore"):
         r, c, xy = obs.residuals(state)
@@ -195,27 +191,26 @@ def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.nda
     for _ in range(iterations):  # each candidate's accepted steps; the candidates still iterating: ``live``
         live = np.flatnonzero(active)
         with np.errstate(all="ignore"):
-            U, W, V, g_c, g_p = obs.normal(state[live], r[live], c[live], xy[live])
-        s_c, s_p = _scale(np.einsum("bii->bi", U)), _scale(np.einsum("bnii->bni", V))
-        gradient = np.maximum(np.max(np.abs(g_c / s_c), axis=1), np.max(np.abs(g_p / s_p), axis=(1, 2)))
+            U, W, V, g_c, g_p, s_c, s_p = _scaled(*obs.normal(state[live], r[live], c[live], xy[live]))
+        gradient = np.maximum(np.max(np.abs(g_c), axis=1), np.max(np.abs(g_p), axis=(1, 2)))
         flat = gradient < gtol * np.maximum(1.0, np.sqrt(2 * cost[live]))
         active[live[flat]] = False
         pending = ~flat
         while pending.any():  # the candidates whose step has not been accepted yet: ``k`` of ``live``
             k = np.flatnonzero(pending)
             b = live[k]
-            step_c, step_p, s_c, s_p, predicted = _damped_steps(U[k], W[k], V[k], g_c[k], g_p[k], damping[b])
+            step_c, step_p, predicted = _damped_steps(U[k], W[k], V[k], g_c[k], g_p[k], damping[b])
             solvable = np.all(np.isfinite(step_c), axis=1) & np.all(np.isfinite(step_p), axis=(1, 2))
             damping[b[~solvable]] *= 10
             with np.errstate(all="ignore"):
                 before = state[b]
-                trial = before.moved(step_c / s_c, step_p / s_p)
+                trial = before.moved(step_c / s_c[k], step_p / s_p[k])
                 r_new, c_new, xy_new = obs.residuals(trial)
                 cost_new = 0.5 * np.sum(r_new ** 2, axis=(1, 2))
                 accepted = solvable & np.isfinite(cost_new) & (cost_new <= cost[b])
                 ratio = np.where(predicted > 0, (cost[b] - cost_new) / np.where(predicted > 0, predicted, 1.0), 0.0)
                 size = np.sqrt(np.sum(step_c ** 2, axis=1) + np.sum(step_p ** 2, axis=(1, 2)))
-                x_size = np.linalg.norm(before.flat() * np.concatenate([s_c, s_p.reshape(len(b), -1)], axis=1),
+                x_size = np.linalg.norm(before.flat() * np.concatenate([s_c[k], s_p[k].reshape(len(b), -1)], axis=1),
                                         axis=1)
             converged = accepted & ((size < xtol * (x_size + xtol)) | (cost[b] - cost_new <= ftol * cost[b]))
             taken = b[accepted]
@@ -231,5 +226,10 @@ def screen_prefits(T_mount_scene: np.ndarray, station: np.ndarray, point: np.nda
             pending[k[accepted | stopped]] = False
         if not active.any():
             break
-    rms = np.sqrt(cost / len(station))
-    return np.where(np.isfinite(rms), rms, np.nan), state.intrinsics, R0 @ exp_so3(state.omega), state.t
+    rms = np.sqrt(cost / len(observations.station))
+    fu, fv, u0, v0 = state.intrinsics.T
+    K_end = np.zeros_like(K)
+    K_end[:, 0, 0], K_end[:, 1, 1], K_end[:, 0, 2], K_end[:, 1, 2], K_end[:, 2, 2] = fu, fv, u0, v0, 1.0
+    T_end = np.tile(np.eye(4), (len(R0), 1, 1))
+    T_end[:, :3, :3], T_end[:, :3, 3] = R0 @ exp_so3(state.omega), state.t
+    return np.where(np.isfinite(rms), rms, np.nan), K_end, T_end

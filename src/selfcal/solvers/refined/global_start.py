@@ -161,18 +161,9 @@ def _screen(session: Session, observations: Observations, points_px: np.ndarray,
             kept.append((K, T, points))
     if not kept:
         return []
-    K = np.array([k for k, _, _ in kept])
-    T = np.array([t for _, t, _ in kept])
-    rms, intrinsics, R, t = screen_prefits(
-        invert_transform(T_scene_mount), observations.station, observations.point, observations.uv,
-        np.stack([K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2]], axis=1), T[:, :3, :3], T[:, :3, 3],
-        np.array([p for _, _, p in kept]), SCREEN_ITERATIONS)
-    screened = []
-    for b in np.flatnonzero(np.isfinite(rms)):
-        fu, fv, u0, v0 = intrinsics[b]
-        K_b = np.array([[fu, 0.0, u0], [0.0, fv, v0], [0.0, 0.0, 1.0]])
-        if _plausible(K_b, *size):
-            screened.append((float(rms[b]), K_b, make_transform(R[b], t[b])))
+    rms, K, T = screen_prefits(invert_transform(T_scene_mount), observations, np.array([k for k, _, _ in kept]),
+                               np.array([t for _, t, _ in kept]), np.array([p for _, _, p in kept]), SCREEN_ITERATIONS)
+    screened = [(float(rms[b]), K[b], T[b]) for b in np.flatnonzero(np.isfinite(rms)) if _plausible(K[b], *size)]
     return sorted(screened, key=lambda item: item[0])
 
 
