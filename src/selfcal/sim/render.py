@@ -226,6 +226,8 @@ def background_texture(shape: tuple[int, int], rng: np.random.Generator, *, cont
 
 #: The coarse ray grid of a card's footprint search.
 FOOTPRINT_STEP = 8
+#: Supersampled rows drawn at a time.
+RENDER_BAND_ROWS = 128
 
 
 class Renderer:
@@ -270,6 +272,29 @@ class Renderer:
                 return (slice(max(r[0] - pad, 0), r[-1] + pad + 1), slice(max(c[0] - pad, 0), c[-1] + pad + 1))
         return None
 
+    def _draw(self, card: Card, T_camera_base: np.ndarray, window: tuple[slice, slice], samples: np.ndarray,
+              depth: np.ndarray) -> None:
+        """Draw ``card`` into the supersampled ``samples`` and ``depth`` (both ``(H*s, W*s)``) within ``window``,
+        where it is nearer than what is drawn there already."""
+        x, y = self.rays[window + (0,)], self.rays[window + (1,)]
+        T = T_camera_base @ card.T_base_card  # card frame in the camera frame
+        normal, origin = T[:3, 2], T[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (normal @ origin) / (normal[0] * x + normal[1] * y + normal[2])  # hit depth (rays: z = 1)
+        dx, dy, dz = x * t - origin[0], y * t - origin[1], t - origin[2]
+        a = T[0, 0] * dx + T[1, 0] * dy + T[2, 0] * dz
+        b = T[0, 1] * dx + T[1, 1] * dy + T[2, 1] * dz
+        w_mm, h_mm = card.size_mm
+        inside = (t > 0) & (t < depth[window]) & (a >= 0) & (a < w_mm) & (b >= 0) & (b < h_mm)
+        if not inside.any():
+            return
+        tex_h, tex_w = card.texture.shape
+        map_x = (a * (tex_w / w_mm) - 0.5).astype(np.float32)
+        map_y = (b * (tex_h / h_mm) - 0.5).astype(np.float32)
+        sampled = cv2.remap(card.texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        samples[window] = np.where(inside, sampled, samples[window])
+        depth[window] = np.where(inside, t, depth[window])
+
     def render(self, cards: list[Card], T_base_camera: np.ndarray, *, blur_px: float = 0.0,
                noise: float = 0.0, background: np.ndarray | float = 0.5,
                rng: np.random.Generator | None = None) -> np.ndarray:
@@ -297,24 +322,13 @@ class Renderer:
             window = self._footprint(card, T_camera_base)
             if window is None:
                 continue
-            x, y = self.rays[window + (0,)], self.rays[window + (1,)]
-            T = T_camera_base @ card.T_base_card  # card frame in the camera frame
-            normal, origin = T[:3, 2], T[:3, 3]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = (normal @ origin) / (normal[0] * x + normal[1] * y + normal[2])  # hit depth (rays: z = 1)
-            dx, dy, dz = x * t - origin[0], y * t - origin[1], t - origin[2]
-            a = T[0, 0] * dx + T[1, 0] * dy + T[2, 0] * dz
-            b = T[0, 1] * dx + T[1, 1] * dy + T[2, 1] * dz
-            w_mm, h_mm = card.size_mm
-            inside = (t > 0) & (t < depth[window]) & (a >= 0) & (a < w_mm) & (b >= 0) & (b < h_mm)
-            if not inside.any():
-                continue
-            tex_h, tex_w = card.texture.shape
-            map_x = (a * (tex_w / w_mm) - 0.5).astype(np.float32)
-            map_y = (b * (tex_h / h_mm) - 0.5).astype(np.float32)
-            sampled = cv2.remap(card.texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            samples[window] = np.where(inside, sampled, samples[window])
-            depth[window] = np.where(inside, t, depth[window])
+            rows, cols = window
+            start, stop, _ = rows.indices(shape[0])
+            # In bands of rows: each band's temporaries stay below glibc's mmap threshold, so they are reused
+            # instead of being mapped and faulted in afresh for every operation (most of the time otherwise).
+            for band in range(start, stop, RENDER_BAND_ROWS):
+                self._draw(card, T_camera_base, (slice(band, min(band + RENDER_BAND_ROWS, stop)), cols),
+                           samples, depth)
         image = cv2.resize(samples, (width, height), interpolation=cv2.INTER_AREA)
         covered = cv2.resize(np.isfinite(depth).astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
         image = image + (1.0 - covered) * (background if np.isscalar(background) else np.asarray(background))
