@@ -11,6 +11,7 @@ importing scipy.spatial takes 0.45 s, longer than the import of everything else 
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from dataclasses import dataclass
@@ -152,6 +153,12 @@ def skew_matrix(v: np.ndarray) -> np.ndarray:
 def left_jacobian(phi: np.ndarray) -> np.ndarray:
     """Left Jacobian of SO(3) at rotation vectors ``(..., 3)``: ``exp(phi + d) ~ exp(J_l d) exp(phi)``."""
     phi = np.asarray(phi, dtype=float)
+    if phi.shape == (3,):
+        theta2 = float(phi @ phi)
+        if theta2 < 1e-12:
+            return _series(phi, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
+        theta = math.sqrt(theta2)
+        return _series(phi, (1.0 - math.cos(theta)) / theta2, (theta - math.sin(theta)) / (theta2 * theta))
     theta = np.linalg.norm(phi, axis=-1)[..., None, None]
     W = skew_matrix(phi)
     small = theta < 1e-6
@@ -164,6 +171,12 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues' formula)."""
     phi = np.asarray(phi, dtype=float)
+    if phi.shape == (3,):
+        theta2 = float(phi @ phi)
+        if theta2 < 1e-8:
+            return _series(phi, 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0)
+        theta = math.sqrt(theta2)
+        return _series(phi, math.sin(theta) / theta, 2.0 * math.sin(theta / 2) ** 2 / theta2)
     theta = np.linalg.norm(phi, axis=-1)[..., None, None]
     small = theta < 1e-4
     safe = np.where(small, 1.0, theta)
@@ -171,6 +184,17 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     b = np.where(small, 0.5 - theta**2 / 24.0, 2.0 * np.sin(safe / 2) ** 2 / safe**2)  # (1 - cos) / theta^2
     W = skew_matrix(phi)
     return np.eye(3) + a * W + b * (W @ W)
+
+
+def _series(phi: np.ndarray, a: float, b: float) -> np.ndarray:
+    """``I + a [phi]_x + b [phi]_x^2`` of one rotation vector ``(3,)``, in scalars: the batched formula's numpy
+    calls cost some ten times more for one vector, and the reprojection model takes the exponential and the
+    Jacobian of its hand-eye rotation at every step."""
+    x, y, z = (float(v) for v in phi)
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array([[1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+                     [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+                     [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)]])
 
 
 def quaternions_xyzw(R: np.ndarray) -> np.ndarray:

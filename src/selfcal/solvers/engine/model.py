@@ -203,6 +203,7 @@ class ReprojectionModel:
         # the sums by point and by station of every normal_blocks call
         self._by_point = _Groups(observations.point, observations.n_points)
         self._by_station = _Groups(observations.station, self.n_stations)
+        self._last: tuple | None = None  # (x, what _evaluate found there)
         start = 0
         self.s_intrinsics = slice(start, start + n_int)
         start += n_int
@@ -303,8 +304,17 @@ class ReprojectionModel:
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """Predicted pixels ``(M, 2)`` of every observation."""
-        *_, xy = self._forward(x)
-        return self._pixels(x, xy)[0]
+        return self._evaluate(x)[1][0].copy()
+
+    def _evaluate(self, x: np.ndarray):
+        """:meth:`_forward` and :meth:`_pixels` at ``x``, kept for the last ``x``: Levenberg-Marquardt takes the
+        Jacobian where it has just taken the residuals."""
+        if self._last is not None and np.array_equal(self._last[0], x):
+            return self._last[1]
+        forward = self._forward(x)
+        evaluated = forward, self._pixels(x, forward[-1])
+        self._last = (np.array(x, dtype=float), evaluated)
+        return evaluated
 
     def _pixels(self, x, xy):
         K = self.K(x)
@@ -313,8 +323,7 @@ class ReprojectionModel:
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         """Whitened residuals ``(n_residuals,)``: pixels first, then the pose priors."""
-        corrections, *_, xy = self._forward(x)
-        uv, *_ = self._pixels(x, xy)
+        (corrections, *_), (uv, *_) = self._evaluate(x)
         pixel = ((uv - self.obs.uv) / self.spec.pixel_noise_px).ravel()
         if not self.spec.robot_noise:
             return pixel
@@ -330,8 +339,8 @@ class ReprojectionModel:
         """The analytic Jacobian of :meth:`residuals` by blocks: what each observation's two pixel rows
         depend on (the calibration, its point, its station's pose correction), then the pose priors."""
         obs, spec = self.obs, self.spec
-        corrections, R_mount_scene, p_mount, R_camera_mount, p_camera, z, xy = self._forward(x)
-        _, distorted, K = self._pixels(x, xy)
+        forward, (_, distorted, K) = self._evaluate(x)
+        corrections, R_mount_scene, p_mount, R_camera_mount, p_camera, z, xy = forward
         coefficients = self.distortion_vector(x)
         px, py = xy[:, 0], xy[:, 1]
         r2 = px * px + py * py
@@ -377,13 +386,13 @@ class ReprojectionModel:
         J_point = G_m @ R_mount_scene_obs
         J_pose = prior = None
         if spec.robot_noise:
-            dtheta = corrections[obs.station, :3]
+            jacobian_dtheta = left_jacobian(-corrections[:, :3])[obs.station]  # by station, then observation
             if spec.setup == Setup.EYE_TO_HAND:  # d(R exp(dtheta) P) / d dtheta and d(t + dt) / d dt
                 P = self.points(x)[obs.point]
-                J_pose = np.concatenate([G_m @ (-R_mount_scene_obs @ skew_matrix(P) @ left_jacobian(-dtheta)),
+                J_pose = np.concatenate([G_m @ (-R_mount_scene_obs @ skew_matrix(P) @ jacobian_dtheta),
                                          np.broadcast_to(G_m, (M, 2, 3))], axis=2) / spec.pixel_noise_px
             else:
-                J_pose = np.concatenate([G_m @ (skew_matrix(p_mount) @ left_jacobian(-dtheta)),
+                J_pose = np.concatenate([G_m @ (skew_matrix(p_mount) @ jacobian_dtheta),
                                          G_m @ (-R_mount_scene_obs)], axis=2) / spec.pixel_noise_px
             sigma_t, sigma_r = spec.robot_noise
             prior = np.array([1 / sigma_r] * 3 + [1 / sigma_t] * 3)
