@@ -149,3 +149,22 @@ def test_standard_errors_with_stated_robot_noise_scale_only_the_image_share():
                              pixel_noise_px=0.1, skew=False, robot_noise=(0.5, np.radians(0.05)))
     for name in COVERED:
         assert 0.9 < fitted.uncertainty.std[name] / bound.std[name] < 2.0, name
+
+
+def test_an_estimate_past_what_a_noise_can_be_is_held_there_and_fails_the_verdict(monkeypatch):
+    # Poses read wrongly (radians as degrees) can drive the estimated robot noise past 180 degrees; the estimate
+    # stays at the largest stated noise, and the result is failed, not an input error about a noise never given.
+    from selfcal.noise import MAX_ROBOT_NOISE_DEG, MAX_ROBOT_NOISE_MM
+    from selfcal.solvers.refined import noise as estimation
+
+    real = estimation.linearised_factors
+
+    def inflated(*args, **kwargs):
+        factors, fixed, step = real(*args, **kwargs)
+        return np.array([1.0, 1e16, 1e16]), fixed, step
+
+    monkeypatch.setattr(estimation, "linearised_factors", inflated)
+    calibration = estimate(300, 0.3, 0.5, 0.05, folds=None)[2]
+    noise = calibration.fit.noise
+    assert (noise.position_mm, noise.rotation_deg) == (MAX_ROBOT_NOISE_MM, MAX_ROBOT_NOISE_DEG)
+    assert calibration.verdict == "failed"

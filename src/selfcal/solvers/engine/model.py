@@ -446,9 +446,8 @@ class ReprojectionModel:
         coupling = np.swapaxes(weighted, 1, 2) @ blocks.point  # (M, n_cal [+ 6], 3)
         W[:, :n_cal] = by_point.sum(coupling[:, :n_cal])
         if has_poses:
-            per_obs = np.swapaxes(weighted, 1, 2) @ camera  # (M, n_cal + 6, n_cal + 6)
             by_station = self._by_station
-            per_station = by_station.sum(per_obs)  # (S, ...)
+            per_station = by_station.sum_of_products(weighted, camera)  # (S, n_cal + 6, n_cal + 6)
             gradient = by_station.sum(np.einsum("mri,mr->mi", blocks.pose, r_pixel))  # (S, 6)
             prior_w = w[2 * M:].reshape(S, 6)
             prior_r = r[2 * M:].reshape(S, 6)
@@ -476,9 +475,26 @@ class _Groups:
         self.starts = np.flatnonzero(np.r_[True, np.diff(ordered) != 0]) if ordered.size else np.zeros(0, int)
         self.present = ordered[self.starts]
         self.n = n
+        # every group's rows side by side, padded with row M (a zero row :meth:`sum_of_products` appends)
+        counts = np.diff(np.r_[self.starts, ordered.size])
+        rows = np.arange(ordered.size) if isinstance(self.order, slice) else self.order
+        self.padded = np.full((self.starts.size, int(counts.max(initial=0))), ordered.size)
+        self.padded[np.repeat(np.arange(self.starts.size), counts),
+                    np.arange(ordered.size) - np.repeat(self.starts, counts)] = rows
 
     def sum(self, values: np.ndarray) -> np.ndarray:
         out = np.zeros((self.n, *values.shape[1:]))
         if self.starts.size:
             out[self.present] = np.add.reduceat(values[self.order], self.starts, axis=0)
+        return out
+
+    def sum_of_products(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``sum a_m^T b_m`` by group of ``a (M, R, A)`` and ``b (M, R, B)``, shape ``(n, A, B)``: one batched
+        product of the groups' stacked rows, instead of ``M`` small ones and their sum."""
+        out = np.zeros((self.n, a.shape[2], b.shape[2]))
+        if self.starts.size:
+            groups, width = self.padded.shape
+            stacked = [np.concatenate([v, np.zeros((1, *v.shape[1:]))])[self.padded].reshape(groups, -1, v.shape[2])
+                       for v in (a, b)]
+            out[self.present] = np.swapaxes(stacked[0], 1, 2) @ stacked[1]
         return out

@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from selfcal.fit_report import NoiseEstimate
-from selfcal.noise import NoiseModel, RobotNoise
+from selfcal.noise import MAX_ROBOT_NOISE_DEG, MAX_ROBOT_NOISE_MM, NoiseModel, RobotNoise
 from selfcal.result import CalibrationWarning, WarningKind
 from selfcal.session import Session
 from selfcal.solvers.engine.model import ModelSpec
@@ -38,6 +38,9 @@ START_ROBOT_NOISE = RobotNoise(0.5, 0.05)
 MAX_SOLVES, TOLERANCE = 6, 0.01
 #: Fewest redundant observations for a group's variance to be estimated.
 MIN_REDUNDANCY = 10.0
+#: The largest noise an estimate may reach, what a stated noise may be: poses read wrongly (radians as degrees)
+#: can drive the robot's past it, and the verdict then names the session's fault.
+CEILING = {"pixel": np.inf, "position": MAX_ROBOT_NOISE_MM, "rotation": MAX_ROBOT_NOISE_DEG}
 
 
 def _stated(noise: NoiseModel, sigma: dict[str, float]) -> NoiseModel:
@@ -59,7 +62,7 @@ def estimate_noise(session: Session, fitted: Fit, spec_of: Callable[[NoiseModel]
     for _ in range(MAX_SOLVES):
         floors = tuple((FLOOR * start[g] / sigma[g]) ** 2 for g in GROUPS)
         factors, fixed, step = linearised_factors(system, fixed, floors, min_redundancy=MIN_REDUNDANCY)
-        sigma = {g: sigma[g] * float(np.sqrt(f)) for g, f in zip(GROUPS, factors)}
+        sigma = {g: min(sigma[g] * float(np.sqrt(f)), CEILING[g]) for g, f in zip(GROUPS, factors)}
         if polished and all(abs(np.sqrt(f) - 1) < TOLERANCE for f in factors):
             break
         noise = _stated(start_noise, sigma)
