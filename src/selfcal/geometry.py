@@ -153,8 +153,8 @@ def skew_matrix(v: np.ndarray) -> np.ndarray:
 def left_jacobian(phi: np.ndarray) -> np.ndarray:
     """Left Jacobian of SO(3) at rotation vectors ``(..., 3)``: ``exp(phi + d) ~ exp(J_l d) exp(phi)``."""
     phi = np.asarray(phi, dtype=float)
-    if phi.shape == (3,):
-        theta2 = float(phi @ phi)
+    theta2 = _squared_angle(phi)
+    if math.isfinite(theta2):
         if theta2 < 1e-12:
             return _series(phi, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
         theta = math.sqrt(theta2)
@@ -171,8 +171,8 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues' formula)."""
     phi = np.asarray(phi, dtype=float)
-    if phi.shape == (3,):
-        theta2 = float(phi @ phi)
+    theta2 = _squared_angle(phi)
+    if math.isfinite(theta2):
         if theta2 < 1e-8:
             return _series(phi, 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0)
         theta = math.sqrt(theta2)
@@ -184,6 +184,15 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     b = np.where(small, 0.5 - theta**2 / 24.0, 2.0 * np.sin(safe / 2) ** 2 / safe**2)  # (1 - cos) / theta^2
     W = skew_matrix(phi)
     return np.eye(3) + a * W + b * (W @ W)
+
+
+def _squared_angle(phi: np.ndarray) -> float:
+    """One rotation vector's squared angle, NaN for a batch: the scalar formulas take one finite vector (math.sin
+    refuses infinity where numpy gives NaN, which a divergent trial step needs to be refused by its cost)."""
+    if phi.shape != (3,):
+        return math.nan
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(phi @ phi)
 
 
 def _series(phi: np.ndarray, a: float, b: float) -> np.ndarray:

@@ -194,3 +194,19 @@ def test_urdf_rpy_rebuilds_the_rotation_and_agrees_with_scipy():
         if abs(abs(pitch) - np.pi / 2) > 1e-3:
             difference = np.subtract([roll, pitch, yaw], Rotation.from_matrix(R).as_euler("xyz"))
             assert np.allclose(np.angle(np.exp(1j * difference)), 0.0, atol=1e-9)  # pi and -pi are one angle
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-5, 1e-3, 0.7, 3.1, 40.0, 1e100, 1e160, np.inf, np.nan])
+def test_one_rotation_vector_gets_what_a_batch_of_them_gets(scale):
+    """exp_so3 and left_jacobian take one vector in scalars (faster): the same matrices as the batched formula,
+    scipy's rotation, and for a divergent step's vector (infinite, NaN) the batch's NaN, not an exception."""
+    from selfcal.geometry import exp_so3, left_jacobian
+
+    phi = scale * np.array([0.48, -0.6, 0.64])
+    with np.errstate(all="ignore"):
+        for function in (exp_so3, left_jacobian):
+            one, batch = function(phi), function(phi[None])[0]
+            np.testing.assert_allclose(one, batch, rtol=1e-14, atol=1e-15)
+            assert np.array_equal(np.isnan(one), np.isnan(batch))
+    if np.isfinite(scale) and scale < 1e10:
+        np.testing.assert_allclose(exp_so3(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)

@@ -15,8 +15,9 @@ from selfcal.solvers.engine.model import NormalBlocks, ReprojectionModel
 #: Reciprocal condition number of a column-scaled normal matrix below which a covariance is undetermined.
 SINGULAR_RCOND = 1e-14
 #: Systems of at most this many unknowns are solved with numpy's Cholesky test and LU solve, larger ones with
-#: scipy's Cholesky factorisation: as fast up to here (0.1 ms at 80 unknowns, one thread), and importing
-#: scipy.linalg costs a small session's ``selfcal solve`` a third of its start (docs/benchmarks.md, the CLI start).
+#: LAPACK's Cholesky factorisation (scipy's): numpy's is as fast as scipy's cho_factor and cho_solve up to here
+#: (0.1 ms at 80 unknowns, one thread), and importing scipy.linalg costs a small session's ``selfcal solve`` a
+#: third of its start (docs/benchmarks.md, the CLI start).
 NUMPY_SOLVE_MAX = 80
 
 
@@ -24,14 +25,19 @@ def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^-1 b`` for a symmetric positive definite ``A (n, n)`` and ``b (n,)`` or ``(n, k)``;
     ``numpy.linalg.LinAlgError`` when ``A`` is not positive definite, ``ValueError`` when it holds NaN or
     infinity (both as scipy's ``cho_factor``)."""
+    if not np.all(np.isfinite(A)):  # as scipy's check_finite: numpy's Cholesky passes NaN through
+        raise ValueError("the system holds infinite or NaN numbers")
     if len(A) <= NUMPY_SOLVE_MAX:
-        if not np.all(np.isfinite(A)):  # as scipy's check_finite: numpy's Cholesky passes NaN through
-            raise ValueError("the system holds infinite or NaN numbers")
         np.linalg.cholesky(A)  # LinAlgError unless positive definite
         return np.linalg.solve(A, b)
-    from scipy.linalg import cho_factor, cho_solve
+    # LAPACK's Cholesky factorisation and solve, which scipy's cho_factor and cho_solve call, without their
+    # checks and copies: the same numbers in less than half the time at 90 unknowns (13 stations' poses)
+    from scipy.linalg.lapack import dpotrf, dpotrs
 
-    return cho_solve(cho_factor(A), b)
+    factor, info = dpotrf(A, lower=False, clean=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"the system is not positive definite (leading minor {info})")
+    return dpotrs(factor, b, lower=False)[0]
 
 
 def safe_scale(diagonal: np.ndarray) -> np.ndarray:

@@ -79,7 +79,8 @@ def judge(calibration: Calibration, *, pixel_noise_px: float,
         failed.append(f"the camera comes out {offset_mm / 1000:.3g} m from {where}: {hint}")
     points = calibration.points_scene
     if points is not None and np.isfinite(points).any():
-        distance_mm = length_to_mm(float(np.nanmedian(np.linalg.norm(points, axis=1))), calibration.length_unit)
+        with np.errstate(over="ignore"):  # a point far beyond 1e154 is infinitely far: failed below, not a warning
+            distance_mm = length_to_mm(float(np.nanmedian(np.linalg.norm(points, axis=1))), calibration.length_unit)
         if fixed and distance_mm > thresholds.gripper_points_mm_implausible:
             failed.append(f"the points come out {distance_mm / 1000:.3g} m from the flange, implausible for marks on "
                           f"the gripper: {hint}, and check the point order")
