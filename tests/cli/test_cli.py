@@ -94,9 +94,12 @@ def test_depth_offset_moves_p1(tmp_path):
 
 
 @pytest.mark.needs_cv2
-def test_demo_recovers_the_paper_scene_exactly():
-    code, out, err = run_process("demo")
+def test_demo_recovers_the_paper_scene_exactly(tmp_path):
+    code, out, err = run_process("demo", "--out", tmp_path / "kept")
     assert code == 0, err
+    kept = tmp_path / "kept"  # with --out, both parts' sessions and the rendered images stay
+    assert all((kept / name).is_file() for name in ("paper.yaml", "paper.truth.json", "rich.yaml"))
+    assert len(list((kept / "rich-images").iterdir())) == 11
     for method in ("sun2017", "linear", "refined"):
         assert f"method {method}" in out
     part1, part2 = out.split("selfcal demo, part 2")
@@ -114,11 +117,11 @@ def test_demo_recovers_the_paper_scene_exactly():
     assert "verdict good" in part2
 
 
-@pytest.mark.needs_cv2
 def test_demo_keeps_files_with_out(tmp_path):
-    code, out, _ = run("demo", "--out", tmp_path / "kept", "--image-noise", 0.2)
+    code, out, _ = run("demo", "--out", tmp_path / "kept", "--image-noise", 0.2, "--no-images")
     assert code == 0
     assert (tmp_path / "kept" / "paper.yaml").exists() and (tmp_path / "kept" / "paper.truth.json").exists()
+    assert "image noise 0.2 px" in out and "part 2" not in out
 
 
 def write(tmp_path, name, text):
