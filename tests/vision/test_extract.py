@@ -279,13 +279,13 @@ def test_image_and_overlay_paths_that_are_not_utf8_are_read_and_written(rendered
     assert code == 2 and "the file name is not UTF-8" in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_a_damaged_image_is_one_selfcal_line_not_the_decoders(tmp_path, capfd):
+def test_a_damaged_image_is_one_selfcal_line_not_the_decoders(rendered, tmp_path, capfd):
     """libpng and libjpeg write their complaints on standard error themselves; they are folded into selfcal's one
     line (an error for an image that cannot be read, a warning for one that reads all the same)."""
     from selfcal.errors import InputWarning
     from selfcal.io.images import read_image
 
-    paths = render_world(WORLD, tmp_path, feature="rings", rng=np.random.default_rng(1), image_format="png")
+    _, _, paths = rendered  # PNG files
     damaged = bytearray(paths[0].read_bytes())
     damaged[100:110] = b"\xff" * 10
     (tmp_path / "bad.png").write_bytes(bytes(damaged))
