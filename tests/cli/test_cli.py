@@ -117,11 +117,13 @@ def test_demo_recovers_the_paper_scene_exactly(tmp_path):
     assert "verdict good" in part2
 
 
-def test_demo_keeps_files_with_out(tmp_path):
-    code, out, _ = run("demo", "--out", tmp_path / "kept", "--image-noise", 0.2, "--no-images")
+def test_demo_without_out_takes_the_image_noise_and_leaves_no_file(tmp_path, monkeypatch):
+    # (--out, which keeps the files, and part 2 are the exact-recovery test's)
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run("demo", "--image-noise", 0.2, "--no-images")
     assert code == 0
-    assert (tmp_path / "kept" / "paper.yaml").exists() and (tmp_path / "kept" / "paper.truth.json").exists()
     assert "image noise 0.2 px" in out and "part 2" not in out
+    assert list(tmp_path.iterdir()) == []
 
 
 def write(tmp_path, name, text):

@@ -45,6 +45,34 @@ def test_analytic_jacobian_matches_finite_differences(spec):
     assert model.n_calibration == len(spec.calibration_names)
 
 
+
+def test_what_the_model_keeps_of_the_last_x_follows_every_change_of_it():
+    # The model keeps its forward pass at the last x (the solver takes the Jacobian where it has just taken the
+    # residuals); a caller that changes its x in place, or asks again with another array, gets fresh numbers.
+    world = random_world(np.random.default_rng(4), n_points=5, n_general=3, depth_spread=0.3)
+    session = world.to_session()
+    spec = ModelSpec(distortion="k1", robot_noise=(0.05, np.radians(0.01)))
+    model = ReprojectionModel(spec, Observations.from_points(session.points_px, session.T_base_flange),
+                              world.T_flange_camera[:3, :3])
+    x = model.pack(world.K, Distortion(), world.T_flange_camera, world.points_base,
+                   np.random.default_rng(5).normal(0, 0.003, (len(session.stations), 6)))
+    x0 = x.copy()
+
+    def fresh(x):
+        return ReprojectionModel(spec, model.obs, model.R_mount_camera0).residuals(x)
+
+    first = model.residuals(x)
+    x[model.s_poses] += 0.01
+    x[model.s_points] += 1.0
+    np.testing.assert_array_equal(model.residuals(x0), first)
+    np.testing.assert_array_equal(model.residuals(x), fresh(x))
+    model.residuals(x0)
+    np.testing.assert_array_equal(model.jacobian(x0),
+                                  ReprojectionModel(spec, model.obs, model.R_mount_camera0).jacobian(x0))
+    projected = model.project(x0)
+    projected += 1.0  # a caller's own array
+    np.testing.assert_array_equal(model.residuals(x0), first)
+
 def test_left_jacobian():
     phi = np.array([0.4, -0.9, 0.3])
     d = np.array([1e-7, -2e-7, 1.5e-7])

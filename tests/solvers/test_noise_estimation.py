@@ -167,4 +167,6 @@ def test_an_estimate_past_what_a_noise_can_be_is_held_there_and_fails_the_verdic
     calibration = estimate(300, 0.3, 0.5, 0.05, folds=None)[2]
     noise = calibration.fit.noise
     assert (noise.position_mm, noise.rotation_deg) == (MAX_ROBOT_NOISE_MM, MAX_ROBOT_NOISE_DEG)
+    assert noise.position_mm_std is None and noise.rotation_deg_std is None  # bounds, not estimates
     assert calibration.verdict == "failed"
+    assert any("the poses are read wrongly" in reason for reason in calibration.verdict_reasons)

@@ -309,11 +309,13 @@ class ReprojectionModel:
     def _evaluate(self, x: np.ndarray):
         """:meth:`_forward` and :meth:`_pixels` at ``x``, kept for the last ``x``: Levenberg-Marquardt takes the
         Jacobian where it has just taken the residuals."""
-        if self._last is not None and np.array_equal(self._last[0], x):
-            return self._last[1]
+        last = self._last
+        if last is not None and np.array_equal(last[0], x):
+            return last[1]
+        x = np.array(x, dtype=float)  # what is kept holds views of x: of a copy, which no caller can change
         forward = self._forward(x)
         evaluated = forward, self._pixels(x, forward[-1])
-        self._last = (np.array(x, dtype=float), evaluated)
+        self._last = (x, evaluated)
         return evaluated
 
     def _pixels(self, x, xy):

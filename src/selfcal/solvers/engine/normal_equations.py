@@ -24,8 +24,9 @@ NUMPY_SOLVE_MAX = 80
 def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^-1 b`` for a symmetric positive definite ``A (n, n)`` and ``b (n,)`` or ``(n, k)``;
     ``numpy.linalg.LinAlgError`` when ``A`` is not positive definite, ``ValueError`` when it holds NaN or
-    infinity (both as scipy's ``cho_factor``)."""
-    if not np.all(np.isfinite(A)):  # as scipy's check_finite: numpy's Cholesky passes NaN through
+    infinity (both as scipy's ``cho_factor``). A NaN or infinite ``b`` gives NaN (Levenberg-Marquardt refuses
+    the step by its cost), as numpy's solve does; scipy's ``cho_solve`` would raise."""
+    if not np.all(np.isfinite(A)):  # as scipy's check_finite: numpy's Cholesky and LAPACK pass NaN through
         raise ValueError("the system holds infinite or NaN numbers")
     if len(A) <= NUMPY_SOLVE_MAX:
         np.linalg.cholesky(A)  # LinAlgError unless positive definite

@@ -74,8 +74,9 @@ def estimate_noise(session: Session, fitted: Fit, spec_of: Callable[[NoiseModel]
     for group, name in (("pixel", "pixel_px"), ("position", "position_mm"), ("rotation", "rotation_deg")):
         redundancy = summary.variance_components[group].redundancy
         values[name] = sigma[group]
-        values[f"{name}_std"] = (None if group in fixed or not redundancy > 0 else  # NaN: undetermined
-                                 float(sigma[group] / np.sqrt(2 * redundancy)))
+        values[f"{name}_std"] = (None if group in fixed or not redundancy > 0  # NaN: undetermined
+                                 or sigma[group] >= CEILING[group]  # a bound, not an estimate
+                                 else float(sigma[group] / np.sqrt(2 * redundancy)))
     warnings = ()
     if fixed:
         warnings = (CalibrationWarning(WarningKind.NOISE_NOT_ESTIMATED, (
