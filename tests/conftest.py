@@ -19,13 +19,14 @@ def pytest_configure(config):
 #: Modules that hold the longest tests of the default run (real images, the regression cases' one fixture, the
 #: README's commands), run first: pytest-xdist hands out tests in collection order, and one of them starting last
 #: left the other core idle for up to a minute at the end.
-LONG_MODULES = ("vision/test_real_data.py", "regression/test_regression.py", "cli/test_readme_export.py")
+LONG_MODULES = ("tests/vision/test_real_data.py", "tests/regression/test_regression.py",
+                "tests/cli/test_readme_export.py")
 
 
 def pytest_collection_modifyitems(config, items):
     """The long modules first (whole, so that a module's fixtures are made once); tests marked ``needs_cv2`` are
     skipped, saying why, where OpenCV is not installed."""
-    items.sort(key=lambda item: not item.nodeid.startswith(tuple(f"tests/{m}" for m in LONG_MODULES)))
+    items.sort(key=lambda item: not item.nodeid.startswith(LONG_MODULES))
     if HAS_CV2:
         return
     skip = pytest.mark.skip(reason="OpenCV is not installed (pip install opencv-python-headless)")

@@ -45,7 +45,6 @@ def test_analytic_jacobian_matches_finite_differences(spec):
     assert model.n_calibration == len(spec.calibration_names)
 
 
-
 def test_what_the_model_keeps_of_the_last_x_follows_every_change_of_it():
     # The model keeps its forward pass at the last x (the solver takes the Jacobian where it has just taken the
     # residuals); a caller that changes its x in place, or asks again with another array, gets fresh numbers.
@@ -72,6 +71,7 @@ def test_what_the_model_keeps_of_the_last_x_follows_every_change_of_it():
     projected = model.project(x0)
     projected += 1.0  # a caller's own array
     np.testing.assert_array_equal(model.residuals(x0), first)
+
 
 def test_left_jacobian():
     phi = np.array([0.4, -0.9, 0.3])

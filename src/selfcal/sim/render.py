@@ -272,12 +272,11 @@ class Renderer:
                 return (slice(max(r[0] - pad, 0), r[-1] + pad + 1), slice(max(c[0] - pad, 0), c[-1] + pad + 1))
         return None
 
-    def _draw(self, card: Card, T_camera_base: np.ndarray, window: tuple[slice, slice], samples: np.ndarray,
+    def _draw(self, card: Card, T: np.ndarray, window: tuple[slice, slice], samples: np.ndarray,
               depth: np.ndarray) -> None:
-        """Draw ``card`` into the supersampled ``samples`` and ``depth`` (both ``(H*s, W*s)``) within ``window``,
-        where it is nearer than what is drawn there already."""
+        """Draw ``card``, whose frame is ``T`` in the camera's, into the supersampled ``samples`` and ``depth``
+        (both ``(H*s, W*s)``) within ``window``, where it is nearer than what is drawn there already."""
         x, y = self.rays[window + (0,)], self.rays[window + (1,)]
-        T = T_camera_base @ card.T_base_card  # card frame in the camera frame
         normal, origin = T[:3, 2], T[:3, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (normal @ origin) / (normal[0] * x + normal[1] * y + normal[2])  # hit depth (rays: z = 1)
@@ -326,8 +325,9 @@ class Renderer:
             start, stop, _ = rows.indices(shape[0])
             # In bands of rows: each band's temporaries stay below glibc's mmap threshold, so they are reused
             # instead of being mapped and faulted in afresh for every operation (most of the time otherwise).
+            T_camera_card = T_camera_base @ card.T_base_card
             for band in range(start, stop, RENDER_BAND_ROWS):
-                self._draw(card, T_camera_base, (slice(band, min(band + RENDER_BAND_ROWS, stop)), cols),
+                self._draw(card, T_camera_card, (slice(band, min(band + RENDER_BAND_ROWS, stop)), cols),
                            samples, depth)
         image = cv2.resize(samples, (width, height), interpolation=cv2.INTER_AREA)
         covered = cv2.resize(np.isfinite(depth).astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)

@@ -495,7 +495,7 @@ class _Groups:
         product of the groups' stacked rows, instead of ``M`` small ones and their sum."""
         out = np.zeros((self.n, a.shape[2], b.shape[2]))
         if self.starts.size:
-            groups, width = self.padded.shape
+            groups = len(self.padded)
             stacked = [np.concatenate([v, np.zeros((1, *v.shape[1:]))])[self.padded].reshape(groups, -1, v.shape[2])
                        for v in (a, b)]
             out[self.present] = np.swapaxes(stacked[0], 1, 2) @ stacked[1]
